@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Set up everything sherlearn needs on a fresh machine, idempotently:
+# a Python 3.12 virtual environment in .venv with sherlearn and its dev tools installed.
+# Optional ROS 1 pieces for the real-robot path are set up by scripts/ros_setup.sh (if present).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+find_python() {
+  for cand in "python3.12" "python3"; do
+    if command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; assert sys.version_info[:2] >= (3, 12)' 2>/dev/null; then
+      echo "$cand"; return 0
+    fi
+  done
+  if command -v pyenv >/dev/null 2>&1; then
+    for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.1[2-9]' || true); do
+      echo "env PYENV_VERSION=$v python3"; return 0
+    done
+  fi
+  echo "sherlearn needs Python >= 3.12 (lerobot 0.6.1 does); install it and retry" >&2
+  return 1
+}
+if [ ! -x .venv/bin/python ]; then
+  PY=$(find_python)
+  $PY -m venv .venv
+fi
+if ! .venv/bin/python -c 'import sherlearn, lerobot, mujoco, pytest' >/dev/null 2>&1 \
+   || [ pyproject.toml -nt .venv/.sherlearn-installed ]; then
+  .venv/bin/python -m pip install -q --upgrade pip
+  .venv/bin/python -m pip install -q -e ".[dev]"
+  touch .venv/.sherlearn-installed
+fi
+if [ -f scripts/ros_setup.sh ]; then
+  bash scripts/ros_setup.sh
+fi

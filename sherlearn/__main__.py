@@ -1,0 +1,5 @@
+import sys
+
+from sherlearn.cli import main
+
+sys.exit(main())

@@ -1,0 +1,92 @@
+"""``sherlearn demo``: the scripted surgeon on the simulated pair (the default command)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "demo", help="run the scripted surgeon on the simulated pair and show what happened",
+        description="Run the scripted surgeon through seeded vessel-following trials on the "
+        "simulated SHER pair, with the safety layer in the loop; print a table per trial and "
+        "write a sclera-force plot.",
+    )
+    p.add_argument("--episodes", type=int, default=3, help="number of trials (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
+                   help="safety-layer mode (default barrier)")
+    p.add_argument("--output", type=Path, default=Path("outputs/demo"),
+                   help="folder for summary.json and forces.png (default outputs/demo)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import sherlearn.env  # noqa: F401 - registers the environment
+    from sherlearn.errors import ConfigError
+    from sherlearn.teleop.scripted import ScriptedSurgeon
+
+    if args.episodes < 1:
+        raise ConfigError("--episodes must be >= 1")
+    env = gym.make("sherlearn/VesselFollowing-v0", safety=args.safety).unwrapped
+    policy = ScriptedSurgeon()
+    rows, traces = [], []
+    print(f"{'seed':>5} {'success':>8} {'time_s':>7} {'right_max_mN':>13} {'left_max_mN':>12}  order")
+    for k in tqdm(range(args.episodes), desc="trials", leave=False):
+        seed = args.seed + k
+        obs, info = env.reset(seed=seed)
+        policy.reset()
+        trace = []
+        while True:
+            obs, _, term, trunc, info = env.step(policy(obs))
+            f = info["true_sclera_force"]
+            trace.append([info["time_s"], *(f["right"] * 1e3), *(f["left"] * 1e3)])
+            if term or trunc:
+                break
+        tr = np.array(trace)
+        row = {
+            "seed": seed, "success": bool(info["success"]), "time_s": round(info["time_s"], 2),
+            "right_max_mN": float(np.hypot(tr[:, 1], tr[:, 2]).max()),
+            "left_max_mN": float(np.hypot(tr[:, 3], tr[:, 4]).max()),
+            "order": list(info["vessel_order"]),
+        }
+        rows.append(row)
+        traces.append(tr)
+        tqdm.write(f"{seed:>5} {str(row['success']):>8} {row['time_s']:>7.2f} "
+                   f"{row['right_max_mN']:>13.1f} {row['left_max_mN']:>12.1f}  "
+                   f"{' > '.join(row['order'])}")
+    args.output.mkdir(parents=True, exist_ok=True)
+    (args.output / "summary.json").write_text(json.dumps(rows, indent=2))
+    _plot(traces, args.output / "forces.png")
+    ok = sum(r["success"] for r in rows)
+    print(f"{ok}/{len(rows)} trials completed; summary and force plot in {args.output}/")
+    return 0
+
+
+def _plot(traces: list[np.ndarray], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for tr in traces:
+        axes[0].plot(tr[:, 0], np.hypot(tr[:, 1], tr[:, 2]), lw=0.8)
+        axes[1].plot(tr[:, 0], np.hypot(tr[:, 3], tr[:, 4]), lw=0.8)
+    for ax, name in zip(axes, ("right (dominant)", "left (non-dominant)"), strict=True):
+        ax.axhline(120, color="r", ls="--", lw=0.8, label="120 mN limit")
+        ax.axhline(100, color="orange", ls=":", lw=0.8, label="100 mN AFC threshold")
+        ax.set_ylabel("|F_s| [mN]")
+        ax.set_title(name, fontsize=9)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

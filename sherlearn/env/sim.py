@@ -1,0 +1,312 @@
+"""The simulated SHER pair and eye: MuJoCo physics, ports, retina and pins, FBG tools.
+
+Data flow of one control tick (``SimPair.step``)::
+
+    joint velocities (from the safety layer only) -> velocity servos (ctrl)
+      -> mj_step x substeps (port springs and the eye's orbit are native MuJoCo elements)
+      -> true tool state -> FBG model (bias, noise, 200 Hz updates) -> SimReading
+
+The port: a sleeve rides on each shaft (free insertion slide, two lateral spring slides in
+{B}) and is held to a port site on the eye by a connect equality (see assets/sher.xml). The
+force the tool applies to the sclera, in {B}, is the lateral slides' passive force. Because both
+ports sit on one eye hinged in the orbit, pushing with one tool turns the eye and changes the
+other tool's sclera force: the coupling of the paper, with no registration between the robots.
+
+The retina (a sphere of radius ``EyeParams.retina_radius_m``) and the pins are analytic contacts:
+a penetration spring whose force is applied to the tool and, opposite, to the eye, held over a
+control tick.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.params import ARMS, ROBOTS, AllParams
+from sherlearn.safety.command import SafeCommand, verify
+
+if TYPE_CHECKING:
+    from sherlearn.robot import PairObservation
+
+Array = NDArray[np.float64]
+VESSELS: tuple[str, ...] = ("red", "green", "blue", "yellow")
+HOME_Q = np.zeros(5)
+
+
+def scene_path() -> Path:
+    return Path(str(resources.files("sherlearn") / "assets" / "scene.xml"))
+
+
+@dataclass(frozen=True)
+class ArmReading:
+    """What one FBG tool and its robot report at one tick (SI units).
+
+    Attributes:
+        q: (5,) joint positions [m, m, m, rad, rad].
+        qd: (5,) joint velocities.
+        tip_pose: (4, 4) tool-tip frame {B} in the robot's base frame {S}.
+        sclera_force: (2,) F_x, F_y [N] the tool applies to the sclera, in {B} (FBG reading).
+        tip_force: (3,) force on the tool tip [N], in {B} (FBG reading).
+        insertion_depth: [m] from the port to the tip along the shaft (FBG estimate).
+        force_stamp_s: time of the FBG update the forces come from.
+    """
+
+    q: Array
+    qd: Array
+    tip_pose: Array
+    sclera_force: Array
+    tip_force: Array
+    insertion_depth: float
+    force_stamp_s: float
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth for tasks and metrics, not seen by policies (world frame, SI)."""
+
+    sclera_force: dict[str, Array]
+    tip_world: dict[str, Array]
+    retina_penetration: float
+    pin_penetration: Array
+    pins_world: Array
+    eye_rotation_rad: float
+
+
+class _Arm:
+    """Cached MuJoCo addresses of one arm."""
+
+    def __init__(self, m: mujoco.MjModel, arm: str) -> None:
+        names = ("x", "y", "z", "yaw", "pitch")
+        jids = [m.joint(f"{arm}/{n}").id for n in names]
+        self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
+        self.dadr = np.array([m.jnt_dofadr[j] for j in jids])
+        self.act = np.array([m.actuator(f"{arm}/{n}").id for n in names])
+        self.q0 = int(self.qadr[0])
+        self.d0 = int(self.dadr[0])
+        ins, px, py = (m.joint(f"{arm}/{n}").id for n in ("insertion", "port_x", "port_y"))
+        self.ins_q = int(m.jnt_qposadr[ins])
+        self.port_q = int(m.jnt_qposadr[px])
+        self.port_d = int(m.jnt_dofadr[px])
+        assert m.jnt_qposadr[py] == self.port_q + 1
+        self.tip_site = m.site(f"{arm}/tip").id
+        self.port_site = m.site(f"port_{arm}").id
+        self.tool_body = m.body(f"{arm}/tool").id
+        base = m.body(f"{arm}/base").id
+        self.base_pos = np.zeros(3)
+        self.base_rot = np.eye(3)
+        self._base_id = base
+
+    def cache_base(self, d: mujoco.MjData) -> None:
+        self.base_pos = d.xpos[self._base_id].copy()
+        self.base_rot = d.xmat[self._base_id].reshape(3, 3).copy()
+
+
+class SimPair:
+    """The MuJoCo pair. The only writer of joint velocities is :meth:`step`.
+
+    :meth:`apply` takes only a :class:`~sherlearn.safety.SafeCommand`, which only
+    :class:`sherlearn.safety.SafetyLayer` can make (a test pins this).
+    """
+
+    def __init__(self, params: AllParams | None = None, xml_path: Path | None = None) -> None:
+        self.params = params or AllParams()
+        self.model = mujoco.MjModel.from_xml_path(str(xml_path or scene_path()))
+        self.model.opt.timestep = self.params.sim.physics_dt_s
+        self._apply_params()
+        self.data = mujoco.MjData(self.model)
+        self.arms = {a: _Arm(self.model, a) for a in ARMS}
+        m = self.model
+        self.eye_body = m.body("eye").id
+        self.eye_qadr = m.jnt_qposadr[m.joint("eye_rx").id]
+        self.pin_sites = np.array([m.site(f"pin_{v}").id for v in VESSELS])
+        self.vessel_sites = {
+            v: np.array([m.site(f"vessel_{v}_{k}").id for k in range(7)]) for v in VESSELS
+        }
+        self.intersection_site = m.site("intersection").id
+        self.rng = np.random.default_rng(0)
+        self._bias = {a: np.zeros(5) for a in ARMS}
+        self._tip_force_world = {a: np.zeros(3) for a in ARMS}
+        self._reading: dict[str, ArmReading] = {}
+        self._stamp = 0.0
+        self.time_s = 0.0
+        self.reset()
+
+    def _apply_params(self) -> None:
+        m, eye = self.model, self.params.eye
+        for arm in ARMS:
+            rp = ROBOTS[arm]
+            for j, name in enumerate(("x", "y", "z", "yaw", "pitch")):
+                a = m.actuator(f"{arm}/{name}").id
+                m.actuator_ctrlrange[a] = (-rp.qd_max[j], rp.qd_max[j])
+            for name in ("port_x", "port_y"):
+                j = m.joint(f"{arm}/{name}").id
+                m.jnt_stiffness[j] = eye.port_stiffness_npm
+                m.dof_damping[m.jnt_dofadr[j]] = eye.port_damping_nspm
+        for name in ("eye_rx", "eye_ry", "eye_rz"):
+            j = m.joint(name).id
+            m.jnt_stiffness[j] = eye.orbital_stiffness_nm_per_rad
+            m.dof_damping[m.jnt_dofadr[j]] = eye.orbital_damping_nms_per_rad
+
+    # ------------------------------------------------------------------ reset / step
+    def reset(
+        self,
+        q: dict[str, Array] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        """Put both robots at ``q`` (home by default) with each shaft through its port."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        for arm, a in self.arms.items():
+            d.qpos[a.qadr] = HOME_Q if q is None else q[arm]
+        mujoco.mj_forward(m, d)
+        for a in self.arms.values():
+            a.cache_base(d)
+            tip, rot = d.site_xpos[a.tip_site], d.site_xmat[a.tip_site].reshape(3, 3)
+            port_b = rot.T @ (d.site_xpos[a.port_site] - tip)
+            d.qpos[a.ins_q] = -port_b[2]
+            d.qpos[a.port_q : a.port_q + 2] = port_b[:2]
+        mujoco.mj_forward(m, d)
+        sp = self.params.sensors
+        for arm in ARMS:
+            self._bias[arm] = self.rng.normal(0.0, sp.bias_sd_n, 5)
+            self._tip_force_world[arm][:] = 0.0
+        self.time_s = 0.0
+        self._stamp = -1.0
+        self._contacts()
+        self._read_sensors()
+
+    def apply(self, command: SafeCommand) -> None:
+        """Advance one control tick under a command minted by the safety layer."""
+        self._drive(verify(command).joint_velocity)
+
+    def _drive(self, qd: dict[str, Array]) -> None:
+        """Servo joint velocities for one tick. Private: only :meth:`apply` calls it."""
+        m, d = self.model, self.data
+        for arm, a in self.arms.items():
+            d.ctrl[a.act] = qd[arm]
+        mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
+        self.time_s += self.params.sim.control_dt_s
+        self._contacts()
+        self._read_sensors()
+
+    # ------------------------------------------------------------------ contact model
+    def _contacts(self) -> None:
+        """Retina and pin penetration springs, applied to tool and eye for the next tick."""
+        d, eye = self.data, self.params.eye
+        k = eye.retina_stiffness_npm
+        reach = eye.tip_radius_m
+        pins = d.site_xpos[self.pin_sites]
+        d.xfrc_applied[:] = 0.0
+        eye_torque = np.zeros(3)
+        self._retina_pen = 0.0
+        self._pin_pen = np.zeros(len(VESSELS))
+        for arm, a in self.arms.items():
+            tip = d.site_xpos[a.tip_site]
+            force = np.zeros(3)
+            dist = float(np.linalg.norm(tip))
+            pen = dist + reach - eye.retina_radius_m
+            if pen > 0.0:
+                force -= k * pen * tip / dist
+                if arm == "right":
+                    self._retina_pen = pen
+            if arm == "right":
+                off = tip - pins
+                dn = np.linalg.norm(off, axis=1)
+                ppen = eye.pin_radius_m + reach - dn
+                hit = ppen > 0.0
+                if hit.any():
+                    force += (k * ppen[hit] / np.maximum(dn[hit], 1e-9)) @ off[hit]
+                self._pin_pen = np.maximum(ppen, 0.0)
+            self._tip_force_world[arm] = force
+            com = d.xipos[a.tool_body]
+            d.xfrc_applied[a.tool_body, :3] = force
+            d.xfrc_applied[a.tool_body, 3:] = np.cross(tip - com, force)
+            eye_torque -= np.cross(tip, force)
+        d.xfrc_applied[self.eye_body, 3:] = eye_torque
+
+    # ------------------------------------------------------------------ sensors
+    def true_sclera_force(self, arm: str) -> Array:
+        """(2,) force the tool applies to the sclera, in {B} [N] (no sensor model)."""
+        a = self.arms[arm]
+        return self.data.qfrc_passive[a.port_d : a.port_d + 2].copy()
+
+    def _read_sensors(self) -> None:
+        sp = self.params.sensors
+        d = self.data
+        period = 1.0 / sp.update_rate_hz
+        stamp = math.floor(self.time_s / period + 1e-9) * period
+        fresh = stamp > self._stamp
+        sd = sp.raw_noise_n / math.sqrt(sp.samples_per_update)
+        for arm, a in self.arms.items():
+            rot = d.site_xmat[a.tip_site].reshape(3, 3)
+            tip_w = d.site_xpos[a.tip_site]
+            pose = np.eye(4)
+            pose[:3, :3] = a.base_rot.T @ rot
+            pose[:3, 3] = a.base_rot.T @ (tip_w - a.base_pos)
+            q = d.qpos[a.qadr].copy()
+            qd = d.qvel[a.dadr].copy()
+            old = self._reading.get(arm)
+            if fresh or old is None:
+                f_s = self.true_sclera_force(arm)
+                f_t = rot.T @ self._tip_force_world[arm]
+                noise = self.rng.normal(0.0, sd, 5)
+                meas = np.concatenate([f_s, f_t]) + self._bias[arm] + noise
+                meas = np.round(meas / sp.resolution_n) * sp.resolution_n
+                depth = float(d.qpos[a.ins_q]) + self.rng.normal(0.0, sp.depth_noise_m)
+                self._reading[arm] = ArmReading(
+                    q, qd, pose, meas[:2], meas[2:], depth, stamp
+                )
+            else:
+                self._reading[arm] = ArmReading(
+                    q, qd, pose, old.sclera_force, old.tip_force, old.insertion_depth,
+                    old.force_stamp_s,
+                )
+        self._stamp = max(self._stamp, stamp)
+
+    def reading(self, arm: str) -> ArmReading:
+        return self._reading[arm]
+
+    @property
+    def control_dt_s(self) -> float:
+        return self.params.sim.control_dt_s
+
+    def observe(self) -> PairObservation:
+        """The robot-backend protocol (sherlearn.robot): both arms' latest readings."""
+        from sherlearn.robot import PairObservation
+
+        return PairObservation(self.time_s, dict(self._reading))
+
+    def close(self) -> None:
+        """Nothing to release for the simulator."""
+
+    def truth(self) -> Truth:
+        d = self.data
+        qe = d.qpos[self.eye_qadr : self.eye_qadr + 3]
+        return Truth(
+            sclera_force={a: self.true_sclera_force(a) for a in ARMS},
+            tip_world={a: d.site_xpos[self.arms[a].tip_site].copy() for a in ARMS},
+            retina_penetration=self._retina_pen,
+            pin_penetration=self._pin_pen.copy(),
+            pins_world=d.site_xpos[self.pin_sites].copy(),
+            eye_rotation_rad=float(np.linalg.norm(qe)),
+        )
+
+    def world_to_base(self, arm: str, p_world: Array) -> Array:
+        a = self.arms[arm]
+        return a.base_rot.T @ (p_world - a.base_pos)
+
+    def vessel_world(self, vessel: str) -> Array:
+        """(7, 3) polyline of a vessel on the retina, world frame."""
+        return self.data.site_xpos[self.vessel_sites[vessel]].copy()
+
+    def intersection_world(self) -> Array:
+        return self.data.site_xpos[self.intersection_site].copy()

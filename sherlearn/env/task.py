@@ -1,0 +1,151 @@
+"""The vessel-following trial of the paper (Section III-B), as a waypoint sequence on the retina.
+
+A trial starts at the intersection of the four vessels, follows the vessels in a random order
+with the tip close to the retina without touching it, touches each vessel's pin, comes back
+along the vessel, and ends at the intersection. Waypoints live in the eye's frame and move with
+the eye; the right (dominant) tool does the task, the left one holds or re-orients the eye.
+
+Success: every pin touched, in the trial's order; back at the intersection after the last pin;
+no retina contact outside the pins; within the time limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.env.sim import VESSELS, SimPair, Truth
+from sherlearn.params import EyeParams
+
+Array = NDArray[np.float64]
+
+HOVER_GAP_M = 0.0003
+"""Gap between the tip's surface and the retina while following a vessel [m]."""
+REACH_TOL_M = 0.0003
+"""A waypoint counts as reached within this distance [m]."""
+RETURN_TOL_M = 0.0005
+"""Final return to the intersection within this distance [m]."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    eye_pos: Array  # (3,) in the eye frame (world at zero eye rotation)
+    vessel: str | None
+    is_pin: bool
+
+
+def vessel_order_text(order: tuple[str, ...]) -> str:
+    return "follow the vessels " + ", ".join(order) + "; touch each pin; return to the intersection"
+
+
+@dataclass
+class TrialState:
+    order: tuple[str, ...]
+    waypoints: list[Waypoint]
+    index: int = 0
+    pins_touched: list[str] = field(default_factory=list)
+    retina_contacts: int = 0
+    in_retina_contact: bool = False
+    tracking_error_m: list[float] = field(default_factory=list)
+    returned: bool = False
+    left_eye: bool = False
+
+    @property
+    def done_fraction(self) -> float:
+        return self.index / len(self.waypoints)
+
+    @property
+    def success(self) -> bool:
+        return (self.returned and self.pins_touched == list(self.order)
+                and self.retina_contacts == 0 and not self.left_eye)
+
+
+class VesselTrial:
+    """Builds the trial's waypoints and scores the tool against them."""
+
+    def __init__(self, sim: SimPair, eye: EyeParams) -> None:
+        self.sim = sim
+        self.eye = eye
+        self.hover_radius = eye.retina_radius_m - eye.tip_radius_m - HOVER_GAP_M
+        # the eye frame equals the world frame at zero eye rotation (reset state)
+        sim.reset()
+        self.vessels = {v: sim.vessel_world(v) for v in VESSELS}
+        self.intersection = sim.intersection_world()
+        self.state = TrialState(order=VESSELS, waypoints=[])
+
+    def _hover(self, p: Array) -> Array:
+        return p * (self.hover_radius / np.linalg.norm(p))
+
+    def reset(self, rng: np.random.Generator) -> TrialState:
+        order = tuple(str(v) for v in rng.permutation(VESSELS))
+        wps = [Waypoint(self._hover(self.intersection), None, False)]
+        for v in order:
+            pts = self.vessels[v]
+            for k in range(1, len(pts)):
+                wps.append(Waypoint(self._hover(pts[k]), v, k == len(pts) - 1))
+            for k in range(len(pts) - 2, -1, -1):
+                wps.append(Waypoint(self._hover(pts[k]), v, False))
+        self.state = TrialState(order=order, waypoints=wps)
+        return self.state
+
+    def eye_rotation(self) -> Array:
+        return self.sim.data.xmat[self.sim.eye_body].reshape(3, 3)
+
+    def target_world(self) -> Array:
+        s = self.state
+        wp = s.waypoints[min(s.index, len(s.waypoints) - 1)]
+        return self.eye_rotation() @ wp.eye_pos
+
+    def current(self) -> Waypoint:
+        s = self.state
+        return s.waypoints[min(s.index, len(s.waypoints) - 1)]
+
+    def update(self, truth: Truth, depth_right_m: float) -> dict[str, float]:
+        """Advance the trial after a tick; returns the tick's events for the reward."""
+        s = self.state
+        ev = {"waypoint": 0.0, "pin": 0.0, "retina_contact": 0.0, "wrong_pin": 0.0}
+        tip = truth.tip_world["right"]
+        rot = self.eye_rotation()
+        # pins: first touch of each counts, in the order they happen
+        for k, v in enumerate(VESSELS):
+            if truth.pin_penetration[k] > 0.0 and v not in s.pins_touched:
+                s.pins_touched.append(v)
+                ev["pin"] = 1.0
+                expected = s.order[len(s.pins_touched) - 1]
+                if v != expected:
+                    ev["wrong_pin"] = 1.0
+        touching = truth.retina_penetration > 0.0
+        if touching and not s.in_retina_contact:
+            s.retina_contacts += 1
+            ev["retina_contact"] = 1.0
+        s.in_retina_contact = touching
+        if depth_right_m < 0.001:
+            s.left_eye = True
+        wp = self.current()
+        if wp.vessel is not None:
+            s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
+        if s.index < len(s.waypoints):
+            reached = np.linalg.norm(tip - rot @ wp.eye_pos) < REACH_TOL_M
+            if wp.is_pin:
+                reached = wp.vessel in s.pins_touched
+            if reached:
+                s.index += 1
+                ev["waypoint"] = 1.0
+        if s.index >= len(s.waypoints) and not s.returned:
+            home = rot @ s.waypoints[0].eye_pos
+            if np.linalg.norm(tip - home) < RETURN_TOL_M:
+                s.returned = True
+        return ev
+
+    def _vessel_distance(self, tip_world: Array, rot: Array, vessel: str) -> float:
+        """Distance from the tip, projected on the retina, to the vessel's polyline [m]."""
+        p = rot.T @ tip_world
+        p = p * (self.eye.retina_radius_m / max(float(np.linalg.norm(p)), 1e-9))
+        pts = self.vessels[vessel]
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        closest = a + t[:, None] * ab
+        return float(np.min(np.linalg.norm(closest - p, axis=1)))

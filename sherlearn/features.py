@@ -1,0 +1,98 @@
+"""The data contract: observation keys, dataset features, their element names and units.
+
+One place for the names that the environment, the recorder, the trainer, the importer and the
+report share. SI units inside (m, s, N, rad); the unit is part of each element name's doc here.
+
+All features are float32 vectors (lerobot's writer takes float32 only). A frame of the dataset
+holds every key of :data:`FEATURES`; the environment's observation holds the
+``observation.*`` keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ARM_AXES = ("x", "y")
+JOINTS = ("x", "y", "z", "yaw", "pitch")
+TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+
+
+def _per_arm(names: tuple[str, ...]) -> list[str]:
+    return [f"{arm}_{n}" for arm in ("right", "left") for n in names]
+
+
+@dataclass(frozen=True)
+class Feature:
+    key: str
+    names: tuple[str, ...]
+    unit: str
+    doc: str
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def lerobot(self) -> dict[str, object]:
+        return {"dtype": "float32", "shape": (self.dim,), "names": list(self.names)}
+
+
+STATE_NAMES: tuple[str, ...] = tuple(
+    _per_arm(JOINTS)  # joint positions [m, m, m, rad, rad]
+    + _per_arm(("tip_px", "tip_py", "tip_pz"))  # tool tip in the robot's base frame {S} [m]
+    + _per_arm(("shaft_x", "shaft_y", "shaft_z"))  # unit shaft axis z_B in {S} [-]
+    + _per_arm(("insertion_depth",))  # [m]
+    + ["target_dx", "target_dy", "target_dz"]  # right arm's current target minus its tip, {S} [m]
+    + ["target_is_pin", "trial_progress"]  # 1 while heading to a pin; waypoints done / total
+)
+
+OBSERVATION_FEATURES: tuple[Feature, ...] = (
+    Feature("observation.state", STATE_NAMES, "mixed (see names)",
+            "joints, tool tips, shaft axes, insertion depths, the right arm's task target"),
+    Feature("observation.sclera_force", tuple(_per_arm(("Fx", "Fy"))), "N",
+            "FBG sclera force the tool applies to the sclera, in the tool frame {B}"),
+    Feature("observation.tip_force", tuple(_per_arm(("Ftx", "Fty", "Ftz"))), "N",
+            "FBG tip force on the tool tip, in {B}"),
+    Feature("observation.joint_velocity", tuple(_per_arm(tuple(f"{j}_vel" for j in JOINTS))),
+            "m/s, rad/s", "measured joint velocities"),
+    Feature("observation.tip_pose", tuple(_per_arm(("px", "py", "pz", "qw", "qx", "qy", "qz"))),
+            "m, quaternion", "tool-tip frame {B} in the base frame {S}"),
+    Feature("observation.handle_wrench", tuple(_per_arm(("fx", "fy", "fz", "tx", "ty", "tz"))),
+            "N, N m", "handle force/torque sensor (cooperative mode; zero in teleoperation)"),
+    Feature("observation.pedal", ("right_pedal", "left_pedal"), "0..1",
+            "foot pedal press (cooperative: lowers the impedance)"),
+)
+
+ACTION_FEATURE = Feature("action", tuple(_per_arm(TWIST)), "m/s, rad/s",
+                         "nominal body twist per arm in {B}, before the safety layer")
+
+SAFETY_FEATURES: tuple[Feature, ...] = (
+    Feature("safety.applied_joint_velocity",
+            tuple(_per_arm(tuple(f"{j}_vel" for j in JOINTS))), "m/s, rad/s",
+            "joint velocities the safety layer sent to the servos"),
+    Feature("safety.applied_twist", tuple(_per_arm(TWIST)), "m/s, rad/s",
+            "body twist of the applied joint velocities, J_SB(q) q_dot"),
+    Feature("safety.afc_active", tuple(_per_arm(ARM_AXES)), "0/1",
+            "AFC switching state Delta_i per axis (Algorithm 1)"),
+    Feature("safety.desired_force", tuple(_per_arm(ARM_AXES)), "N",
+            "AFC desired force trajectory f_di, Eq. (6)-(7); 0 where inactive"),
+    Feature("safety.compliance", tuple(_per_arm(ARM_AXES)), "m/N",
+            "AFC compliance estimate alpha_i, Eq. (9)"),
+    Feature("safety.barrier_active", ("right", "left"), "0/1",
+            "the sclera-force barrier constrained the optimizer"),
+    Feature("safety.correction", ("right", "left"), "m/s, rad/s",
+            "norm of applied twist minus nominal twist"),
+    Feature("safety.fault", ("right", "left"), "code",
+            "0 ok; 1 bad command; 2 stale force; 3 solver failure; 4 infeasible"),
+)
+
+FEATURES: tuple[Feature, ...] = OBSERVATION_FEATURES + (ACTION_FEATURE,) + SAFETY_FEATURES
+FEATURE_BY_KEY = {f.key: f for f in FEATURES}
+
+
+def lerobot_features() -> dict[str, dict[str, object]]:
+    """The ``features`` argument of ``LeRobotDataset.create`` (state only, no images)."""
+    return {f.key: f.lerobot() for f in FEATURES}
+
+
+def state_index(name: str) -> int:
+    return STATE_NAMES.index(name)

@@ -1,0 +1,138 @@
+r"""The mid-level optimizer: joint velocities from a desired body twist, as a QP.
+
+.. math::
+    \min_{\dot q}\ \tfrac12\|W(J\dot q - \dot X_{des})\|^2 + \tfrac{\lambda}{2}\|\dot q\|^2
+    \quad \text{s.t.}\quad lb \le \dot q \le ub,\quad G\dot q \le h
+
+- ``lb, ub``: the joint speed limits, and the joint position limits reached no faster than the
+  servo can stop (:math:`|\dot q| \le \sqrt{2 a (q_{lim} - q)}`) and never passed within a tick.
+- ``G, h`` (barrier mode): the sclera-force barrier. The force the tool applies to the sclera
+  changes with the lateral velocity of the shaft at the port, :math:`\dot F \approx \hat k\,P_d J
+  \dot q + \dot F_{ext}` with :math:`P_d = [[1,0,0,0,-d,0],[0,1,0,d,0,0]]` (d: insertion depth,
+  {B} at the tip) and :math:`\dot F_{ext}` what the eye's own motion (the other arm) adds. The
+  predicted force after one tick must stay inside a polygon around the current force direction
+  whose vertices lie within ``limit``.
+
+:func:`build_joint_qp` makes the matrices (tests inspect them); :func:`solve_joint_qp` solves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import qpsolvers
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+BARRIER_HALF_ANGLE_RAD = math.radians(20.0)
+"""The barrier cuts the force plane along the current direction and +-20 deg around it; the
+polygon's vertices then lie at limit / cos(20 deg) from the origin, so the cut limit is
+``limit * cos(20 deg)``."""
+
+
+@dataclass(frozen=True)
+class JointQP:
+    """One arm's QP in qpsolvers' form (P, q, G, h, lb, ub); G and h may be empty."""
+
+    P: Array
+    q: Array
+    G: Array
+    h: Array
+    lb: Array
+    ub: Array
+
+    @property
+    def barrier_rows(self) -> int:
+        return int(self.G.shape[0])
+
+
+@dataclass(frozen=True)
+class BarrierInput:
+    """What the barrier needs for one arm, all in {B} and SI units."""
+
+    force_n: Array  # (2,) current sclera force
+    disturbance_nps: Array  # (2,) force rate not explained by the arm's own motion
+    stiffness_npm: float  # k_hat, lateral stiffness at the port
+    depth_m: float  # insertion depth (port to tip)
+    limit_n: float  # predicted |F| must stay below this
+    engage_n: float  # the barrier is added once |F| exceeds this
+
+
+def joint_bounds(
+    q: Array, q_min: Array, q_max: Array, qd_max: Array, qdd_max: Array, dt: float
+) -> tuple[Array, Array]:
+    """Velocity bounds that keep the joints inside their limits one tick later."""
+    room_up = np.maximum(q_max - q, 0.0)
+    room_dn = np.maximum(q - q_min, 0.0)
+    ub = np.minimum(np.minimum(qd_max, np.sqrt(2.0 * qdd_max * room_up)), (q_max - q) / dt)
+    lb = np.maximum(np.maximum(-qd_max, -np.sqrt(2.0 * qdd_max * room_dn)), (q_min - q) / dt)
+    return lb, ub
+
+
+def port_map(depth_m: float) -> Array:
+    """P_d: body twist at the tip -> lateral velocity of the shaft point at the port, in {B}."""
+    return np.array([[1.0, 0.0, 0.0, 0.0, -depth_m, 0.0], [0.0, 1.0, 0.0, depth_m, 0.0, 0.0]])
+
+
+def barrier_rows(jac: Array, b: BarrierInput, dt: float) -> tuple[Array, Array]:
+    """Rows G q_dot <= h of the sclera-force barrier (empty below the engage level)."""
+    f = b.force_n
+    mag = math.hypot(f[0], f[1])
+    if mag < b.engage_n:
+        return np.zeros((0, jac.shape[1])), np.zeros(0)
+    base = math.atan2(f[1], f[0])
+    sens = b.stiffness_npm * dt * (port_map(b.depth_m) @ jac)  # (2, 5) dF per q_dot
+    f_free = f + b.disturbance_nps * dt
+    cut = b.limit_n * math.cos(BARRIER_HALF_ANGLE_RAD)
+    rows, rhs = [], []
+    for off in (0.0, -BARRIER_HALF_ANGLE_RAD, BARRIER_HALF_ANGLE_RAD):
+        n = np.array([math.cos(base + off), math.sin(base + off)])
+        rows.append(n @ sens)
+        rhs.append(cut - float(n @ f_free))
+    return np.array(rows), np.array(rhs)
+
+
+def build_joint_qp(
+    jac: Array,
+    twist: Array,
+    weights: Array,
+    damping: float,
+    lb: Array,
+    ub: Array,
+    barrier: tuple[Array, Array] | None = None,
+) -> JointQP:
+    """Matrices of the QP for one arm (see the module docstring)."""
+    jw = jac * weights[:, None]
+    p = jw.T @ jw + damping * np.eye(jac.shape[1])
+    c = -(jw.T @ (weights * twist))
+    if barrier is None:
+        g, h = np.zeros((0, jac.shape[1])), np.zeros(0)
+    else:
+        g, h = barrier
+    return JointQP(P=p, q=c, G=g, h=h, lb=lb, ub=ub)
+
+
+@dataclass(frozen=True)
+class QPResult:
+    qd: Array | None
+    status: str  # "ok" | "infeasible" | "solver_failure"
+
+
+def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
+    """Solve with qpsolvers; an infeasible or failed problem returns ``qd=None``."""
+    if np.any(qp.lb > qp.ub + 1e-12):
+        return QPResult(None, "infeasible")
+    g = qp.G if qp.G.shape[0] else None
+    h = qp.h if qp.G.shape[0] else None
+    try:
+        x = qpsolvers.solve_qp(qp.P, qp.q, g, h, lb=qp.lb, ub=qp.ub, solver=solver)
+    except Exception:  # noqa: BLE001 - any backend error is a solver failure, reported
+        return QPResult(None, "solver_failure")
+    if x is None:
+        return QPResult(None, "infeasible")
+    if not np.all(np.isfinite(x)):
+        return QPResult(None, "solver_failure")
+    return QPResult(np.asarray(x, dtype=float), "ok")
