@@ -29,3 +29,7 @@ class RobotConnectionError(SherlearnError):
 
 class MissingDependencyError(SherlearnError, ImportError):
     """An optional package is needed; the message names the install command."""
+
+
+class CheckpointError(SherlearnError):
+    """A policy checkpoint is missing, unreadable, or does not match the environment's features."""

@@ -69,6 +69,20 @@ def twist_exp(xi: Array, theta: float) -> Array:
     return g
 
 
+def _closed_jacobian(yaw: float, pitch_total: float, length: float) -> Array:
+    ca, sa = math.cos(yaw), math.sin(yaw)
+    cc, sc = math.cos(pitch_total), math.sin(pitch_total)
+    # R = Rz(yaw) Ry(pitch_total); prismatic columns are the rows of R (R^T e_i)
+    return np.array([
+        [ca * cc, sa * cc, -sc, 0.0, length],
+        [-sa, ca, 0.0, length * sc, 0.0],
+        [ca * sc, sa * sc, cc, 0.0, 0.0],
+        [0.0, 0.0, 0.0, -sc, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0, cc, 0.0],
+    ])
+
+
 @dataclass(frozen=True)
 class SherKinematics:
     """Eq. (1)-(5) for one SHER, built from :class:`~sherlearn.params.SherParams`.
@@ -80,6 +94,8 @@ class SherKinematics:
 
     twists: Array
     home: Array
+    tool_length: float
+    pitch_offset: float
 
     @classmethod
     def from_params(cls, p: SherParams) -> SherKinematics:
@@ -93,7 +109,8 @@ class SherKinematics:
         home = np.eye(4)
         home[:3, :3] = rotation(ey, math.pi + p.tool_tilt_rad)  # z_B = (-sin b, 0, -cos b)
         home[:3, 3] = pivot + p.tool_length_m * home[:3, 2]
-        return cls(twists=xis, home=home)
+        return cls(twists=xis, home=home, tool_length=p.tool_length_m,
+                   pitch_offset=math.pi + p.tool_tilt_rad)
 
     def forward(self, q: Array) -> Array:
         """Eq. (1): g_SB(q), a (4, 4) homogeneous transform of {B} in {S}."""
@@ -110,6 +127,18 @@ class SherKinematics:
             tail = twist_exp(self.twists[i], float(q[i])) @ tail
             jac[:, i] = adjoint_inv(tail) @ self.twists[i]
         return jac
+
+    def body_jacobian_closed_form(self, q: Array) -> Array:
+        r"""The same J_SB(q) as :meth:`body_jacobian`, in closed form for SHER's structure.
+
+        With yaw and pitch through one pivot, :math:`R = R_z(\theta_4) R_y(\theta_5 + \pi +
+        \beta)` and the tip at :math:`L z_B` from the pivot, the columns are
+        :math:`R^T e_i` (prismatic), :math:`(0, L s, 0, -s, 0, c)` (yaw) and
+        :math:`(L, 0, 0, 0, 1, 0)` (pitch), with :math:`c, s = \cos, \sin(\theta_5+\pi+\beta)`.
+        The tests check it against the PoE form and MuJoCo's ``mj_jacSite``; the safety layer
+        uses it because it costs a few microseconds instead of ~100.
+        """
+        return _closed_jacobian(float(q[3]), float(q[4]) + self.pitch_offset, self.tool_length)
 
     def forward_and_jacobian(self, q: Array) -> tuple[Array, Array]:
         """Both at once (the Jacobian's last product is g_SB itself)."""

@@ -113,7 +113,7 @@
     </frame>
   </worldbody>
   <equality>
-    <connect name="port_right" site1="right/sleeve" site2="port_right" solref="0.002 1"/>
-    <connect name="port_left" site1="left/sleeve" site2="port_left" solref="0.002 1"/>
+    <connect name="port_right" site1="right/sleeve" site2="port_right" solref="0.002 1" solimp="0.998 0.999 0.001"/>
+    <connect name="port_left" site1="left/sleeve" site2="port_left" solref="0.002 1" solimp="0.998 0.999 0.001"/>
   </equality>
 </mujoco>

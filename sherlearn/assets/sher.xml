@@ -6,8 +6,8 @@
   (paper Section II-A). Geometry must agree with sherlearn/params.py (SherParams):
   pivot (0, 0, 0.10) m, tool length 0.10 m, tool tilt 15 deg (body "tool": 180 + 15 deg about y).
   The joints carry no MuJoCo limits on purpose: the safety layer keeps them in range, and the
-  tests check that it does. Velocity actuators stand for the Galil joint-velocity servo; their
-  ctrlrange is the joint speed limit.
+  tests check that it does. Integrated-velocity actuators stand for the Galil joint-velocity servo;
+  their ctrlrange is the joint speed limit.
 
   The FBG tool's sclerotomy model: a "sleeve" rides on the shaft (free insertion slide along
   -z_B, then two lateral slides along x_B and y_B with the port's stiffness and damping); the
@@ -81,10 +81,12 @@
   </worldbody>
 
   <actuator>
-    <velocity name="x" joint="x" kv="2000" ctrlrange="-0.012 0.012"/>
-    <velocity name="y" joint="y" kv="2000" ctrlrange="-0.012 0.012"/>
-    <velocity name="z" joint="z" kv="2000" ctrlrange="-0.012 0.012"/>
-    <velocity name="yaw" joint="yaw" kv="5" ctrlrange="-0.5236 0.5236"/>
-    <velocity name="pitch" joint="pitch" kv="5" ctrlrange="-0.5236 0.5236"/>
+    <!-- Galil-like servo: the command is a joint velocity, integrated into a set-point that a
+         stiff, damped position loop tracks (no drift under the sclera load). -->
+    <intvelocity name="x" joint="x" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="y" joint="y" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="z" joint="z" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="yaw" joint="yaw" kp="60" kv="0.4" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
+    <intvelocity name="pitch" joint="pitch" kp="60" kv="0.4" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
   </actuator>
 </mujoco>

@@ -167,6 +167,7 @@ class SimPair:
         mujoco.mj_resetData(m, d)
         for arm, a in self.arms.items():
             d.qpos[a.qadr] = HOME_Q if q is None else q[arm]
+            d.act[m.actuator_actadr[a.act]] = d.qpos[a.qadr]  # servo set-points = positions
         mujoco.mj_forward(m, d)
         for a in self.arms.values():
             a.cache_base(d)

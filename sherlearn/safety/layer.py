@@ -194,7 +194,7 @@ class ArmSafety:
                               f"force reading {age * 1e3:.0f} ms old (bound "
                               f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
 
-        jac = self.kin.body_jacobian(q)
+        jac = self.kin.body_jacobian_closed_form(q)
         use_afc = cfg.mode is not SafetyMode.OFF
         desired = self._scaling * nominal
         active = (False, False)

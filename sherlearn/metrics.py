@@ -1,0 +1,327 @@
+"""The paper's per-episode metrics, per arm, from per-tick arrays.
+
+One function, :func:`episode_metrics`, serves every source of an episode:
+
+    EpisodeTrace (rollout)  --columns_from_trace-->  \\
+    dataset episode (LeRobot, simulated or imported from real SHER logs) --> columns --> metrics
+
+Columns are keyed by the dataset's feature names (:mod:`sherlearn.features`):
+``observation.sclera_force`` (T, 4) [N] = right F_x, F_y, left F_x, F_y is the one required
+column; ``observation.tip_force`` (T, 6) [N], ``observation.handle_wrench`` (T, 12) [N, N m],
+``safety.afc_active`` (T, 4), ``safety.desired_force`` (T, 4) [N], ``safety.barrier_active``
+(T, 2), ``safety.fault`` (T, 2), ``safety.correction`` (T, 2) and ``timestamp`` (T,) [s] are
+optional (an imported real log has fewer features): a metric whose column is missing is NaN.
+An imported log that holds only the force norm may give ``observation.sclera_force_norm``
+(T, 2) [N] (right, left) instead of the components.
+
+Units are in the names: ``_mN``, ``_um``, ``_s``, ``_N``, ``_Nm``; ``pct_`` is percent of the
+episode's samples (the sampling is uniform: the control tick, or the log's rate).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.params import ARMS
+
+Array = NDArray[np.float64]
+
+SCLERA_LIMIT_MN = 120.0
+"""Safe sclera force limit [mN] (paper; Ebrahimi et al. 2018)."""
+AFC_THRESHOLD_MN = 100.0
+"""AFC activation threshold T_s [mN] (paper, Algorithm 1)."""
+INTERVENTION_CORRECTION = 1e-4
+"""|applied - nominal twist| above which a tick counts as an intervention (as ArmReport)."""
+QP_FAULTS = (3, 4)  # safety.fault codes: solver failure, infeasible
+ARM_SLICE = {"right": slice(0, 2), "left": slice(2, 4)}
+ARM_INDEX = {"right": 0, "left": 1}
+
+
+@dataclass(frozen=True)
+class ArmMetrics:
+    """One arm's figures for one episode (right = dominant, left = non-dominant)."""
+
+    sclera_force_mean_mN: float
+    sclera_force_max_mN: float
+    pct_time_sclera_over_120mN: float
+    pct_time_sclera_over_100mN: float
+    tip_force_mean_mN: float
+    tip_force_max_mN: float
+    handle_force_mean_N: float
+    handle_force_max_N: float
+    handle_torque_mean_Nm: float
+    handle_torque_max_Nm: float
+    afc_activations: float  # rising edges of the switching state, summed over x and y
+    pct_time_afc_active: float
+    barrier_activations: float  # rising edges
+    pct_time_barrier_active: float
+    pct_time_intervened: float  # fault, AFC, barrier or a correction > 1e-4
+    fault_ticks: float
+    qp_failures: float  # ticks with a QP failure or infeasibility (fault 3 or 4)
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """One episode's figures. ``seed`` is None for recorded or imported data."""
+
+    seed: int | None
+    success: bool | None
+    completion_time_s: float
+    samples: int
+    pins_touched: float
+    retina_contacts: float
+    tracking_error_mean_um: float
+    tracking_error_max_um: float
+    arms: dict[str, ArmMetrics] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {k: v for k, v in asdict(self).items() if k != "arms"}
+        out["arms"] = {a: asdict(m) for a, m in self.arms.items()}
+        return _clean(out)
+
+
+ARM_METRICS: tuple[str, ...] = tuple(ArmMetrics.__dataclass_fields__)
+EPISODE_METRICS: tuple[str, ...] = ("completion_time_s", "pins_touched", "retina_contacts",
+                                    "tracking_error_mean_um", "tracking_error_max_um")
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-ready: NaN and inf become None, numpy scalars become Python numbers."""
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def rising_edges(active: NDArray[np.floating]) -> int:
+    """Number of 0 -> 1 transitions of a 0/1 signal (T,) or (T, k), summed over columns.
+
+    A signal that is already 1 at the first sample counts as one activation.
+    """
+    a = np.asarray(active, dtype=float) > 0.5
+    if a.ndim == 1:
+        a = a[:, None]
+    if a.shape[0] == 0:
+        return 0
+    prev = np.vstack([np.zeros((1, a.shape[1]), dtype=bool), a[:-1]])
+    return int(np.sum(a & ~prev))
+
+
+def _pct(mask: NDArray[np.bool_]) -> float:
+    return float(100.0 * np.mean(mask)) if mask.size else math.nan
+
+
+def _stat(x: Array, fn: Any) -> float:
+    x = x[np.isfinite(x)]
+    return float(fn(x)) if x.size else math.nan
+
+
+def _col(columns: Mapping[str, Any], key: str, width: int) -> Array | None:
+    if key not in columns or columns[key] is None:
+        return None
+    arr = np.asarray(columns[key], dtype=float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] < width:
+        return None
+    return arr
+
+
+def sclera_force_norm_mN(columns: Mapping[str, Any], arm: str) -> Array:
+    """|F_s| = sqrt(F_x^2 + F_y^2) of ``arm`` per sample [mN]; all-NaN if not in the data."""
+    comp = _col(columns, "observation.sclera_force", 4)
+    if comp is not None:
+        s = ARM_SLICE[arm]
+        return np.hypot(comp[:, s][:, 0], comp[:, s][:, 1]) * 1e3
+    norm = _col(columns, "observation.sclera_force_norm", 2)
+    if norm is not None:
+        return norm[:, ARM_INDEX[arm]] * 1e3
+    raise KeyError("observation.sclera_force")
+
+
+def arm_metrics(columns: Mapping[str, Any], arm: str) -> ArmMetrics:
+    """The figures of one arm from an episode's columns (see the module docstring)."""
+    f = sclera_force_norm_mN(columns, arm)
+    i = ARM_INDEX[arm]
+    s = ARM_SLICE[arm]
+    nan = math.nan
+
+    tip = _col(columns, "observation.tip_force", 6)
+    tip_n = np.linalg.norm(tip[:, 3 * i:3 * i + 3], axis=1) * 1e3 if tip is not None else None
+    wrench = _col(columns, "observation.handle_wrench", 12)
+    hf = np.linalg.norm(wrench[:, 6 * i:6 * i + 3], axis=1) if wrench is not None else None
+    ht = np.linalg.norm(wrench[:, 6 * i + 3:6 * i + 6], axis=1) if wrench is not None else None
+    afc = _col(columns, "safety.afc_active", 4)
+    afc_arm = afc[:, s] if afc is not None else None
+    bar = _col(columns, "safety.barrier_active", 2)
+    bar_arm = bar[:, i] if bar is not None else None
+    fault = _col(columns, "safety.fault", 2)
+    fault_arm = fault[:, i] if fault is not None else None
+    corr = _col(columns, "safety.correction", 2)
+
+    intervened: NDArray[np.bool_] | None = None
+    if afc_arm is not None and bar_arm is not None and fault_arm is not None and corr is not None:
+        intervened = ((fault_arm != 0) | np.any(afc_arm > 0.5, axis=1) | (bar_arm > 0.5)
+                      | (corr[:, i] > INTERVENTION_CORRECTION))
+    return ArmMetrics(
+        sclera_force_mean_mN=_stat(f, np.mean),
+        sclera_force_max_mN=_stat(f, np.max),
+        pct_time_sclera_over_120mN=_pct(f[np.isfinite(f)] > SCLERA_LIMIT_MN),
+        pct_time_sclera_over_100mN=_pct(f[np.isfinite(f)] > AFC_THRESHOLD_MN),
+        tip_force_mean_mN=_stat(tip_n, np.mean) if tip_n is not None else nan,
+        tip_force_max_mN=_stat(tip_n, np.max) if tip_n is not None else nan,
+        handle_force_mean_N=_stat(hf, np.mean) if hf is not None else nan,
+        handle_force_max_N=_stat(hf, np.max) if hf is not None else nan,
+        handle_torque_mean_Nm=_stat(ht, np.mean) if ht is not None else nan,
+        handle_torque_max_Nm=_stat(ht, np.max) if ht is not None else nan,
+        afc_activations=float(rising_edges(afc_arm)) if afc_arm is not None else nan,
+        pct_time_afc_active=_pct(np.any(afc_arm > 0.5, axis=1)) if afc_arm is not None else nan,
+        barrier_activations=float(rising_edges(bar_arm)) if bar_arm is not None else nan,
+        pct_time_barrier_active=_pct(bar_arm > 0.5) if bar_arm is not None else nan,
+        pct_time_intervened=_pct(intervened) if intervened is not None else nan,
+        fault_ticks=float(np.sum(fault_arm != 0)) if fault_arm is not None else nan,
+        qp_failures=float(np.sum(np.isin(fault_arm, QP_FAULTS))) if fault_arm is not None
+        else nan,
+    )
+
+
+def columns_from_trace(trace: Any) -> dict[str, Array]:
+    """An :class:`~sherlearn.rollout.EpisodeTrace` as dataset-named columns.
+
+    The trace keeps the right tool's tip force as a norm only; it becomes the right arm's
+    ``observation.tip_force`` x component (the norm is what the metric reads).
+    """
+    a = trace.arrays()
+    n = len(a["time_s"])
+    tip = np.full((n, 6), np.nan)
+    tip[:, 0] = a["tip_force_norm"] if n else tip[:, 0]
+    tip[:, 1:3] = 0.0
+    cols = {
+        "timestamp": a["time_s"],
+        "observation.sclera_force": a["sclera_force"].reshape(n, 4),
+        "observation.tip_force": tip,
+        "observation.handle_wrench": a["handle_wrench"].reshape(n, 12),
+        "safety.desired_force": a["desired_force"].reshape(n, 4),
+        "safety.afc_active": a["afc_active"].reshape(n, 4),
+        "safety.barrier_active": a["barrier_active"].reshape(n, 2),
+        "safety.fault": a["fault"].reshape(n, 2),
+        "safety.correction": a["correction"].reshape(n, 2),
+        "tracking_error_m": a["tracking_error_m"],
+    }
+    return cols
+
+
+def outcome_from_trace(trace: Any) -> dict[str, Any]:
+    """The trial's outcome as the ``outcome`` argument of :func:`episode_metrics`."""
+    err = np.asarray(trace.tracking_error_m, dtype=float)
+    return {
+        "seed": trace.seed,
+        "success": bool(trace.success),
+        "completion_time_s": float(trace.completion_time_s),
+        "pins_touched": len(trace.pins_touched),
+        "retina_contacts": int(trace.retina_contacts),
+        "tracking_error_mean_um": _stat(err, np.mean) * 1e6,
+        "tracking_error_max_um": _stat(err, np.max) * 1e6,
+    }
+
+
+def _completion_time(columns: Mapping[str, Any], n: int, dt_s: float | None) -> float:
+    if dt_s is not None:
+        return n * dt_s
+    ts = columns.get("timestamp")
+    if ts is not None and len(ts) > 1:
+        t = np.asarray(ts, dtype=float)
+        step = float(np.median(np.diff(t)))
+        return float(t[-1] - t[0] + step)
+    return math.nan
+
+
+def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
+                    dt_s: float | None = None) -> EpisodeMetrics:
+    """Per-episode metrics of an EpisodeTrace or of a dataset episode's columns.
+
+    Args:
+        source: an :class:`~sherlearn.rollout.EpisodeTrace`, or a mapping of column name to
+            per-sample array (dataset feature names; see the module docstring).
+        outcome: trial outcome that the columns do not hold (``seed``, ``success``,
+            ``completion_time_s``, ``pins_touched``, ``retina_contacts``,
+            ``tracking_error_mean_um``, ...), e.g. a recorded episode's condition entry.
+            Taken from the trace when ``source`` is one.
+        dt_s: sample period [s]; completion time is ``samples * dt_s`` when given, else it
+            comes from ``timestamp`` (outcome's ``completion_time_s`` wins over both).
+
+    Raises:
+        KeyError: the source has no sclera force (``observation.sclera_force``).
+    """
+    if hasattr(source, "arrays") and hasattr(source, "sclera_force"):
+        columns: Mapping[str, Any] = columns_from_trace(source)
+        outcome = {**outcome_from_trace(source), **(outcome or {})}
+    else:
+        columns = source
+    out = dict(outcome or {})
+    n = len(sclera_force_norm_mN(columns, "right"))
+    err = columns.get("tracking_error_m")
+    err_um = np.asarray(err, dtype=float) * 1e6 if err is not None else np.full(1, math.nan)
+    success = out.get("success")
+    return EpisodeMetrics(
+        seed=None if out.get("seed") is None else int(out["seed"]),
+        success=None if success is None else bool(success),
+        completion_time_s=float(out.get("completion_time_s", _completion_time(columns, n, dt_s))),
+        samples=n,
+        pins_touched=float(out.get("pins_touched", math.nan)),
+        retina_contacts=float(out.get("retina_contacts", math.nan)),
+        tracking_error_mean_um=float(out.get("tracking_error_mean_um", _stat(err_um, np.mean))),
+        tracking_error_max_um=float(out.get("tracking_error_max_um", _stat(err_um, np.max))),
+        arms={arm: arm_metrics(columns, arm) for arm in ARMS},
+    )
+
+
+def _summary(values: Sequence[float | None]) -> dict[str, float | int | None]:
+    x = np.array([math.nan if v is None else v for v in values], dtype=float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return {"n": 0, "mean": None, "sd": None, "min": None, "max": None}
+    return _clean({"n": int(x.size), "mean": float(x.mean()),
+                   "sd": float(x.std(ddof=1)) if x.size > 1 else 0.0,
+                   "min": float(x.min()), "max": float(x.max())})
+
+
+def aggregate(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]]) -> dict[str, Any]:
+    """Aggregate figures over episodes, in the metrics.json layout (DESIGN.md section 4).
+
+    Each metric becomes ``{n, mean, sd, min, max}`` (SD with ddof=1, over the episodes whose
+    value is known); ``success_rate`` comes with its 95% Wilson interval.
+    """
+    from sherlearn.stats import wilson_interval
+
+    rows = [e.to_dict() if isinstance(e, EpisodeMetrics) else dict(e) for e in episodes]
+    known = [r["success"] for r in rows if r.get("success") is not None]
+    k, n = int(sum(bool(s) for s in known)), len(known)
+    lo, hi = wilson_interval(k, n) if n else (math.nan, math.nan)
+    out: dict[str, Any] = {
+        "episodes": len(rows),
+        "successes": k,
+        "success_rate": k / n if n else None,
+        "success_rate_ci95": [lo, hi],
+    }
+    for name in EPISODE_METRICS:
+        out[name] = _summary([r.get(name) for r in rows])
+    done = [r.get("completion_time_s") for r in rows if r.get("success")]
+    out["completion_time_success_s"] = _summary(done)
+    out["arms"] = {arm: {m: _summary([r["arms"][arm].get(m) for r in rows]) for m in ARM_METRICS}
+                   for arm in ARMS}
+    return _clean(out)

@@ -1,0 +1,156 @@
+"""Demonstrations in memory for training: a sherlearn LeRobot dataset as column arrays.
+
+    LeRobotDataset(root) -> Columns (numpy, one row per frame, episode bounds) -> Windows
+    (index sampling with action chunks / observation history, padded inside each episode)
+
+Reading every column once through arrow and sampling windows by fancy indexing is ~100x faster
+than a per-item ``DataLoader`` over ``LeRobotDataset.__getitem__`` with ``delta_timestamps``
+(DESIGN.md section 7 measures ~8k frames/s for the latter); the windows are the same ones
+lerobot builds (``action_is_pad`` past an episode's end, the first frame repeated before it).
+The normalisation statistics are lerobot's own (``meta.stats``), never recomputed here.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.errors import DatasetError
+
+DEFAULT_INPUTS: tuple[str, ...] = ("observation.state", "observation.sclera_force")
+ACTION_KEY = "action"
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    """Name, shape and element names of one vector feature (what a checkpoint carries)."""
+
+    key: str
+    shape: tuple[int, ...]
+    names: tuple[str, ...] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"shape": list(self.shape), "names": None if self.names is None else list(self.names)}
+
+    @classmethod
+    def from_json(cls, key: str, d: dict[str, Any]) -> FeatureSpec:
+        names = d.get("names")
+        return cls(key, tuple(int(s) for s in d["shape"]), None if names is None else tuple(names))
+
+
+@dataclass
+class Columns:
+    """Whole columns of a dataset, float32, plus episode bounds and lerobot's statistics."""
+
+    arrays: dict[str, NDArray[np.float32]]  # key -> (N, dim)
+    episode_index: NDArray[np.int64]  # (N,)
+    ep_start: NDArray[np.int64]  # (N,) first row of each row's episode
+    ep_end: NDArray[np.int64]  # (N,) one past the last row of each row's episode
+    stats: dict[str, dict[str, NDArray[np.float32]]]  # key -> {"mean", "std", "min", "max"}
+    specs: dict[str, FeatureSpec]
+    fps: int
+    root: str
+    image_keys: tuple[str, ...] = ()
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.episode_index.shape[0])
+
+    @property
+    def num_episodes(self) -> int:
+        return int(np.unique(self.episode_index).size)
+
+    def subsample(self, stride: int) -> Columns:
+        """Every ``stride``-th frame of each episode (an ``--fps`` lower than the recording)."""
+        if stride <= 1:
+            return self
+        frame_in_ep = np.arange(self.num_frames) - self.ep_start
+        keep = np.flatnonzero(frame_in_ep % stride == 0)
+        arrays = {k: v[keep] for k, v in self.arrays.items()}
+        ep = self.episode_index[keep]
+        start, end = _bounds(ep)
+        return Columns(arrays, ep, start, end, self.stats, self.specs, self.fps // stride,
+                       self.root, self.image_keys)
+
+
+def _bounds(ep: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    change = np.flatnonzero(np.diff(ep)) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [ep.size]])
+    lengths = ends - starts
+    return np.repeat(starts, lengths), np.repeat(ends, lengths)
+
+
+def open_dataset(root: str | Path, repo_id: str | None = None) -> Any:
+    """``LeRobotDataset`` at ``root`` (offline), with a one-line error when it is not one."""
+    root = Path(root)
+    info = root / "meta" / "info.json"
+    if not info.is_file():
+        raise DatasetError(f"{root} is not a LeRobot dataset (no meta/info.json); record one with "
+                           f"`sherlearn record --episodes N --root {root}`")
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    repo = repo_id or _repo_id_of(root)
+    try:
+        return LeRobotDataset(repo, root=root)
+    except Exception as err:  # lerobot raises many kinds; say which dataset and why
+        raise DatasetError(f"cannot load the LeRobot dataset at {root}: {err}") from err
+
+
+def _repo_id_of(root: Path) -> str:
+    return f"local/{root.resolve().name}"
+
+
+def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTION_KEY)) -> Columns:
+    """Read ``keys`` of the dataset at ``root`` into memory (float32 columns)."""
+    ds = open_dataset(root)
+    feats = ds.meta.features
+    missing = [k for k in keys if k not in feats]
+    if missing:
+        have = sorted(k for k in feats if not k.endswith("index") and k != "timestamp")
+        raise DatasetError(f"dataset {root} lacks feature(s) {missing}; it has {have}")
+    table = ds.hf_dataset.with_format(None).data
+    arrays: dict[str, NDArray[np.float32]] = {}
+    specs: dict[str, FeatureSpec] = {}
+    for k in keys:
+        shape = tuple(int(s) for s in feats[k]["shape"])
+        col = table.column(k).combine_chunks()
+        flat = np.asarray(col.flatten() if hasattr(col, "flatten") else col, dtype=np.float32)
+        arrays[k] = flat.reshape(len(table), *shape)
+        names = feats[k].get("names")
+        specs[k] = FeatureSpec(k, shape, tuple(names) if isinstance(names, list) else None)
+    ep = np.asarray(table.column("episode_index").to_numpy(), dtype=np.int64)
+    order = np.argsort(np.asarray(table.column("index").to_numpy()), kind="stable")
+    arrays = {k: v[order] for k, v in arrays.items()}
+    ep = ep[order]
+    start, end = _bounds(ep)
+    stats = {}
+    for k in keys:
+        st = ds.meta.stats.get(k) if ds.meta.stats else None
+        if st is None:
+            raise DatasetError(f"dataset {root} has no statistics for {k} (meta/stats.json)")
+        stats[k] = {s: np.asarray(st[s], dtype=np.float32).reshape(-1)
+                    for s in ("mean", "std", "min", "max")}
+    image_keys = tuple(k for k, f in feats.items() if f.get("dtype") in ("image", "video"))
+    return Columns(arrays, ep, start, end, stats, specs, int(ds.fps), str(root), image_keys)
+
+
+def window(arr: NDArray[np.float32], idx: NDArray[np.int64], offsets: NDArray[np.int64],
+           ep_start: NDArray[np.int64], ep_end: NDArray[np.int64]
+           ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Rows ``idx + offsets`` of ``arr`` clamped inside each row's episode, and the pad mask.
+
+    Returns:
+        (B, len(offsets), dim) values and (B, len(offsets)) ``is_pad`` (True where clamped).
+    """
+    raw = idx[:, None] + offsets[None, :]
+    lo, hi = ep_start[idx][:, None], ep_end[idx][:, None] - 1
+    clamped = np.clip(raw, lo, hi)
+    return arr[clamped], raw != clamped
