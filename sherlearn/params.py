@@ -49,14 +49,32 @@ class SherParams:
     servo_decel_radps2: float = 20.0
     """[E] same for the revolute joints."""
 
+    limit_margin_m: float = 0.0005
+    """The optimizer keeps prismatic joints this far inside their hard limits, for the servo's
+    following error and load deflection (soft limits inside hard stops, as on real robots)."""
+    limit_margin_rad: float = 0.005
+    """Same for yaw and pitch."""
+
     @property
     def q_min(self) -> NDArray[np.float64]:
+        """Hard joint limits (lower)."""
         p, r = self.prismatic_range_m, self.revolute_range_rad
         return np.array([-p, -p, -p, -r, -r])
 
     @property
     def q_max(self) -> NDArray[np.float64]:
+        """Hard joint limits (upper)."""
         return -self.q_min
+
+    @property
+    def q_soft_min(self) -> NDArray[np.float64]:
+        """Limits the optimizer keeps to (hard limits less the margins)."""
+        m = np.array([self.limit_margin_m] * 3 + [self.limit_margin_rad] * 2)
+        return self.q_min + m
+
+    @property
+    def q_soft_max(self) -> NDArray[np.float64]:
+        return -self.q_soft_min
 
     @property
     def qd_max(self) -> NDArray[np.float64]:

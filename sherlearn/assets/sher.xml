@@ -81,12 +81,19 @@
   </worldbody>
 
   <actuator>
-    <!-- Galil-like servo: the command is a joint velocity, integrated into a set-point that a
-         stiff, damped position loop tracks (no drift under the sclera load). -->
-    <intvelocity name="x" joint="x" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
-    <intvelocity name="y" joint="y" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
-    <intvelocity name="z" joint="z" kp="20000" kv="300" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
-    <intvelocity name="yaw" joint="yaw" kp="60" kv="0.4" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
-    <intvelocity name="pitch" joint="pitch" kp="60" kv="0.4" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
+    <!-- Galil-like servo on each joint: the command u is a joint velocity. An integrated-velocity
+         position loop tracks the integral of u (no drift under the sclera load), and a velocity
+         actuator on the same u adds damping with velocity feedforward, kv (u - q_dot), so the
+         following error vanishes at constant speed. sim.py writes u to both. -->
+    <intvelocity name="x" joint="x" kp="20000" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="y" joint="y" kp="20000" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="z" joint="z" kp="20000" ctrlrange="-0.012 0.012" actrange="-0.5 0.5"/>
+    <intvelocity name="yaw" joint="yaw" kp="60" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
+    <intvelocity name="pitch" joint="pitch" kp="60" ctrlrange="-0.5236 0.5236" actrange="-3.2 3.2"/>
+    <velocity name="x_ff" joint="x" kv="300" ctrlrange="-0.012 0.012"/>
+    <velocity name="y_ff" joint="y" kv="300" ctrlrange="-0.012 0.012"/>
+    <velocity name="z_ff" joint="z" kv="300" ctrlrange="-0.012 0.012"/>
+    <velocity name="yaw_ff" joint="yaw" kv="0.4" ctrlrange="-0.5236 0.5236"/>
+    <velocity name="pitch_ff" joint="pitch" kv="0.4" ctrlrange="-0.5236 0.5236"/>
   </actuator>
 </mujoco>

@@ -88,6 +88,8 @@ class _Arm:
         self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
         self.dadr = np.array([m.jnt_dofadr[j] for j in jids])
         self.act = np.array([m.actuator(f"{arm}/{n}").id for n in names])
+        self.act_ff = np.array([m.actuator(f"{arm}/{n}_ff").id for n in names])
+        self.ctrl = np.concatenate([self.act, self.act_ff])
         self.q0 = int(self.qadr[0])
         self.d0 = int(self.dadr[0])
         ins, px, py = (m.joint(f"{arm}/{n}").id for n in ("insertion", "port_x", "port_y"))
@@ -143,8 +145,9 @@ class SimPair:
         for arm in ARMS:
             rp = ROBOTS[arm]
             for j, name in enumerate(("x", "y", "z", "yaw", "pitch")):
-                a = m.actuator(f"{arm}/{name}").id
-                m.actuator_ctrlrange[a] = (-rp.qd_max[j], rp.qd_max[j])
+                for suffix in ("", "_ff"):
+                    a = m.actuator(f"{arm}/{name}{suffix}").id
+                    m.actuator_ctrlrange[a] = (-rp.qd_max[j], rp.qd_max[j])
             for name in ("port_x", "port_y"):
                 j = m.joint(f"{arm}/{name}").id
                 m.jnt_stiffness[j] = eye.port_stiffness_npm
@@ -193,7 +196,7 @@ class SimPair:
         """Servo joint velocities for one tick. Private: only :meth:`apply` calls it."""
         m, d = self.model, self.data
         for arm, a in self.arms.items():
-            d.ctrl[a.act] = qd[arm]
+            d.ctrl[a.ctrl] = np.tile(qd[arm], 2)
         mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
         self.time_s += self.params.sim.control_dt_s
         self._contacts()

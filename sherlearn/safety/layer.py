@@ -116,7 +116,20 @@ class SafetyConfig:
             raise ConfigError("SafetyConfig.disturbance_filter must be in [0, 1)")
 
 
-@dataclass(frozen=True)
+def _fields_equal(a: object, b: object) -> bool:
+    if type(a) is not type(b):
+        return False
+    for name in a.__dataclass_fields__:  # type: ignore[attr-defined]
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray):
+            if not np.array_equal(x, y):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+@dataclass(frozen=True, eq=False)
 class ArmReport:
     """What one arm's safety layer decided at one tick."""
 
@@ -131,6 +144,11 @@ class ArmReport:
     joint_velocity: Array  # (5,) what was sent
     applied_twist: Array  # (6,) J q_dot
     desired_twist: Array  # (6,) after Eq. (10)
+
+    def __eq__(self, other: object) -> bool:
+        return _fields_equal(self, other)
+
+    __hash__ = None  # type: ignore[assignment]
 
     @property
     def intervened(self) -> bool:
@@ -150,7 +168,7 @@ class ArmSafety:
         self.kin = SherKinematics.from_params(robot)
         self._scaling = np.asarray(config.scaling, dtype=float)
         self._weights = np.asarray(config.twist_weights, dtype=float)
-        self._q_min, self._q_max = robot.q_min, robot.q_max
+        self._q_min, self._q_max = robot.q_soft_min, robot.q_soft_max
         self._qd_max, self._qdd_max = robot.qd_max, robot.qdd_max
         self.axes = (AfcAxis(config.afc), AfcAxis(config.afc))
         self.reset()

@@ -1,0 +1,85 @@
+"""``sherlearn train``: a policy from a recorded dataset (bc, act, diffusion) or the env (sac, ppo).
+
+Distributed: ``accelerate launch --num_processes N [--cpu] -m sherlearn.cli train ...`` runs the
+same training in N processes (data parallel); no accelerate config file is needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+SUPERVISED = ("bc", "act", "diffusion")
+RL = ("sac", "ppo")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "train", help="train a policy (bc, act, diffusion from a dataset; sac, ppo in the env)",
+        description="Train a policy that outputs the nominal 12-D twist. bc/act/diffusion learn "
+        "from a LeRobot dataset recorded by `sherlearn record`; sac/ppo learn in the MuJoCo "
+        "environment behind the safety layer (the shield), optionally warm-started from a "
+        "dataset. The checkpoint (config.json + model.safetensors) goes to --output and loads "
+        "with `sherlearn eval --policy OUTPUT`. Run across processes with `accelerate launch "
+        "--num_processes N [--cpu] -m sherlearn.cli train ...`.",
+    )
+    p.add_argument("--dataset", type=Path, help="LeRobot dataset folder (required for "
+                   "bc/act/diffusion; optional warm start for sac/ppo)")
+    p.add_argument("--policy", required=True, choices=[*SUPERVISED, *RL], help="what to train")
+    p.add_argument("--output", type=Path, required=True, help="checkpoint folder")
+    p.add_argument("--steps", type=int, default=None,
+                   help="optimizer steps (bc/act/diffusion; default 5000/3000/3000) or env steps "
+                   "(sac/ppo; default 20000)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the training saved in --output up to --steps")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="batch per process (default bc 256, act/diffusion 64, sac 256)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (per-policy default)")
+    p.add_argument("--chunk", type=int, default=None,
+                   help="actions predicted per observation (bc default 1; act default 20; "
+                   "diffusion horizon default 16)")
+    p.add_argument("--n-action-steps", type=int, default=None,
+                   help="actions executed before the policy replans (default: bc 1, act 10, "
+                   "diffusion 8)")
+    p.add_argument("--fps", type=int, default=None,
+                   help="train on the dataset subsampled to this rate (default: as recorded)")
+    p.add_argument("--images", action="store_true",
+                   help="act/diffusion: also use the dataset's camera features (default: state "
+                   "only)")
+    p.add_argument("--save-every", type=int, default=0, help="checkpoint every N steps (0: end)")
+    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
+                   help="sac/ppo: safety-layer mode of the shield (default barrier)")
+    p.add_argument("--episode-s", type=float, default=15.0,
+                   help="sac/ppo: episode length in simulated seconds (default 15)")
+    p.add_argument("--warm-start-steps", type=int, default=2000,
+                   help="sac/ppo with --dataset: supervised steps on the demonstrations before RL")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads per process (default: 2, or 1 under accelerate)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sherlearn.errors import ConfigError
+
+    import torch
+
+    if args.steps is not None and args.steps < 1:
+        raise ConfigError("--steps must be >= 1")
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    torch.set_num_threads(args.threads or (1 if world > 1 else 2))
+    if args.policy in SUPERVISED:
+        if args.dataset is None:
+            raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset "
+                              f"from `sherlearn record`)")
+        from sherlearn.policies.train import train_supervised
+
+        res = train_supervised(args)
+    else:
+        from sherlearn.policies.rl import train_rl
+
+        res = train_rl(args)
+    print(res.summary())
+    return 0

@@ -1,0 +1,101 @@
+"""``sherlearn report``: the paper's tables and figures from eval outputs and datasets.
+
+    inputs --sources.load_inputs--> episodes --tables.group/summarize/p_values-->
+    figures (bar charts, force trace) --render--> report.md, report.html, report.json
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from sherlearn.errors import DatasetError
+from sherlearn.report.sources import ReportEpisode, load_inputs
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    markdown: Path
+    html: Path
+    data: Path
+    figures: tuple[Path, ...]
+
+
+def build_report(episodes: Sequence[ReportEpisode], output: Path,
+                 title: str = "sherlearn report", note: str = "") -> ReportFiles:
+    """Write report.md, report.html (figures embedded), report.json and figures/*.png."""
+    from sherlearn.metrics import _clean
+    from sherlearn.report import figures as figs
+    from sherlearn.report import render, tables
+
+    if not episodes:
+        raise DatasetError("no episodes to report on")
+    groups = tables.group(episodes)
+    summary = tables.summarize(groups)
+    pvals = tables.p_values(groups)
+    paper = tables.paper_comparison(summary)
+    figdir = output / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    bars = figs.bar_charts({c: s.arms for c, s in summary.items()}, figdir / "bars.png")
+    figures = [("Mean and max sclera force and % of time over 120 mN, mean ± SD per condition "
+                "and hand", bars)]
+    for label, eps in groups.items():
+        trace = _first_trace(eps)
+        if trace is None:
+            continue
+        slug = "".join(ch if ch.isalnum() else "_" for ch in label)[:60]
+        p = figs.force_trace_figure(trace, figdir / f"force_trace_{slug}.png",
+                                    title=f"{label}: episode {eps[0].index}")
+        figures.append((f"Sclera force trace, {label} (episode {eps[0].index}): F_x, F_y, |F|, "
+                        "the 100 mN AFC threshold, the 120 mN limit and the AFC's desired "
+                        "force (dashed)", p))
+    n = sum(s.n for s in summary.values())
+    intro = (f"{n} episodes in {len(summary)} condition(s). Mean ± SD over episodes; SD with "
+             "ddof=1. p-values: Welch's t-test (scipy.stats.ttest_ind, equal_var=False), "
+             "* marks p < 0.05. DH = dominant hand (right robot, SHER 2.1), NDH = non-dominant "
+             "(left, SHER 2.0). " + note)
+    sections: list[render.Section] = [
+        ("Sclera force, handle and tip force per condition and hand", render.main_table(summary),
+         ""),
+        ("Task per condition", render.episode_table(summary), ""),
+        ("Welch's t-test p-values", render.p_table(pvals) if pvals else None,
+         "" if pvals else "One condition only: no comparison."),
+        ("Safety layer", render.safety_table(summary), "AFC activations count rising edges of "
+         "the switching state per axis; interventions are ticks with a fault, an active AFC "
+         "axis, the barrier, or an applied twist that differs from the nominal one."),
+    ]
+    if paper:
+        sections.append(("Beside the paper", render.paper_table(paper),
+                         "The paper's figures (Section IV) for the conditions present here."))
+    output.mkdir(parents=True, exist_ok=True)
+    md = output / "report.md"
+    md.write_text(render.markdown(title, intro, sections, figures, output))
+    page = output / "report.html"
+    page.write_text(render.html_page(title, intro, sections, figures))
+    data = output / "report.json"
+    data.write_text(json.dumps(_clean({
+        "conditions": {k: _summary_dict(s) for k, s in summary.items()},
+        "p_values": pvals, "paper_comparison": paper,
+    }), indent=2, allow_nan=False))
+    return ReportFiles(md, page, data, tuple(p for _, p in figures))
+
+
+def _summary_dict(s: Any) -> dict[str, Any]:
+    d = asdict(s)
+    d["success_rate"] = s.successes / s.known if s.known else None
+    return d
+
+
+def _first_trace(eps: Sequence[ReportEpisode]) -> Any:
+    for e in eps[:3]:
+        t = e.load_trace()
+        if t is not None and "observation.sclera_force" in t:
+            return t
+    return None
+
+
+def report_from_paths(paths: Sequence[Path], output: Path, **kw: Any) -> ReportFiles:
+    return build_report(load_inputs(list(paths)), output, **kw)

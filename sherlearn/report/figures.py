@@ -1,0 +1,124 @@
+"""The paper's figures: bar charts per condition and hand, and an AFC force trace.
+
+Matplotlib with the Agg backend, imported lazily; each function writes one PNG and returns
+its path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.metrics import AFC_THRESHOLD_MN, SCLERA_LIMIT_MN
+
+HANDS = (("right", "dominant (right)"), ("left", "non-dominant (left)"))
+BAR_METRICS = (
+    ("sclera_force_mean_mN", "mean sclera force [mN]"),
+    ("sclera_force_max_mN", "max sclera force [mN]"),
+    ("pct_time_sclera_over_120mN", "time over 120 mN [%]"),
+)
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def bar_charts(summary: Mapping[str, Mapping[str, Mapping[str, tuple[float, float, int]]]],
+               path: Path) -> Path:
+    """Bars of mean +- SD per condition and hand: mean, max sclera force, % time > 120 mN.
+
+    Args:
+        summary: condition -> arm -> metric -> (mean, sd, n).
+    """
+    plt = _plt()
+    conds = list(summary)
+    fig, axes = plt.subplots(1, len(BAR_METRICS), figsize=(4.2 * len(BAR_METRICS), 3.6))
+    x = np.arange(len(conds))
+    width = 0.38
+    for ax, (metric, label) in zip(np.atleast_1d(axes), BAR_METRICS, strict=True):
+        for k, (arm, hand) in enumerate(HANDS):
+            means = [summary[c][arm][metric][0] for c in conds]
+            sds = [summary[c][arm][metric][1] for c in conds]
+            ax.bar(x + (k - 0.5) * width, np.nan_to_num(means), width, yerr=np.nan_to_num(sds),
+                   capsize=3, label=hand, color=("tab:blue", "tab:orange")[k])
+        if metric == "sclera_force_max_mN":
+            ax.axhline(SCLERA_LIMIT_MN, color="r", ls="--", lw=0.8)
+        ax.set_xticks(x, conds, rotation=20, ha="right", fontsize=8)
+        ax.set_title(label, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def force_trace_figure(trace: Mapping[str, NDArray[np.floating]], path: Path,
+                       title: str = "") -> Path:
+    """F_x, F_y, |F| per hand with the 100/120 mN lines and the AFC's desired trajectory.
+
+    Args:
+        trace: ``observation.sclera_force`` (T, 4) [N]; optional ``time_s`` or ``timestamp``
+            (T,) [s], ``safety.desired_force`` (T, 4) [N], ``safety.afc_active`` (T, 4).
+    """
+    plt = _plt()
+    f = np.asarray(trace["observation.sclera_force"], dtype=float) * 1e3
+    n = len(f)
+    t = trace.get("time_s", trace.get("timestamp"))
+    t = np.asarray(t, dtype=float) if t is not None and len(t) == n else np.arange(n) * 0.01
+    fd = trace.get("safety.desired_force")
+    act = trace.get("safety.afc_active")
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True)
+    for ax, (arm, hand), j in zip(axes, HANDS, (0, 2), strict=True):
+        fx, fy = f[:, j], f[:, j + 1]
+        ax.plot(t, fx, lw=0.8, color="tab:blue", label="$F_{sx}$")
+        ax.plot(t, fy, lw=0.8, color="tab:green", label="$F_{sy}$")
+        ax.plot(t, np.hypot(fx, fy), lw=1.1, color="k", label="$|F_s|$")
+        if fd is not None:
+            d = np.asarray(fd, dtype=float)[:, j:j + 2] * 1e3
+            if act is not None:
+                d = np.where(np.asarray(act, dtype=float)[:, j:j + 2] > 0.5, d, np.nan)
+            else:
+                d = np.where(d != 0, d, np.nan)
+            ax.plot(t, d[:, 0], ls="--", lw=1.0, color="tab:blue", label="$f_{dx}$ (AFC)")
+            ax.plot(t, d[:, 1], ls="--", lw=1.0, color="tab:green", label="$f_{dy}$ (AFC)")
+        ax.axhline(SCLERA_LIMIT_MN, color="r", ls="--", lw=0.8, label="120 mN limit")
+        ax.axhline(AFC_THRESHOLD_MN, color="orange", ls=":", lw=0.8, label="100 mN threshold")
+        ax.set_ylabel("sclera force [mN]")
+        ax.set_title(f"{hand}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right", ncol=4)
+    axes[1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def per_episode_strip(values: Mapping[str, Sequence[float]], metric: str, path: Path) -> Path:
+    """Per-episode values of one metric per condition (the paper's Fig. 7 style)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for k, (cond, vals) in enumerate(values.items()):
+        ax.plot(np.arange(1, len(vals) + 1), vals, marker=".", lw=0.6, label=cond)
+    ax.set_xlabel("trial")
+    ax.set_ylabel(metric)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

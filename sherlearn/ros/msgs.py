@@ -1,0 +1,217 @@
+"""Message mapping between ROS messages and sherlearn's SI values, both ways.
+
+The readers use attribute access only, so they work on rospy's generated classes and on the
+messages that ``rosbags`` deserializes from ROS 1 bags, ROS 2 bags and MCAP files alike. The
+writers (``make_*``) need rospy's classes and import them on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.ros.config import ArmTopics
+
+Array = NDArray[np.float64]
+
+
+def msg_class(type_name: str) -> Any:
+    """``"geometry_msgs/Vector3"`` -> rospy's generated class (imports rospy's packages)."""
+    pkg, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+# ------------------------------------------------------------------ rotations
+def quat_to_rot(x: float, y: float, z: float, w: float) -> Array:
+    """Unit quaternion (x, y, z, w) as ROS orders it -> (3, 3) rotation matrix."""
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rot_to_quat(r: Array) -> tuple[float, float, float, float]:
+    """(3, 3) rotation -> (x, y, z, w), w >= 0 (Shepperd's method)."""
+    t = float(np.trace(r))
+    if t > 0:
+        s = math.sqrt(t + 1.0) * 2
+        w, x, y, z = 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
+        w, x, y, z = (r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s
+    elif r[1, 1] > r[2, 2]:
+        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
+        w, x, y, z = (r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s
+    else:
+        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
+        w, x, y, z = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    return float(x), float(y), float(z), float(w)
+
+
+# ------------------------------------------------------------------ readers (any message object)
+def read_pose(msg: Any, topics: ArmTopics) -> Array:
+    """Pose message -> (4, 4) tip frame in the base frame [m]."""
+    if topics.pose_type.endswith("TransformStamped"):
+        msg = msg.transform
+    elif topics.pose_type.endswith("PoseStamped"):
+        msg = msg.pose
+    if topics.pose_type.endswith(("Transform", "TransformStamped")):
+        p, q = msg.translation, msg.rotation
+    else:
+        p, q = msg.position, msg.orientation
+    g = np.eye(4)
+    g[:3, :3] = quat_to_rot(q.x, q.y, q.z, q.w)
+    g[:3, 3] = np.array([p.x, p.y, p.z]) * topics.length_scale_m
+    return g
+
+
+def read_force(msg: Any, topics: ArmTopics) -> tuple[Array, float]:
+    """Force message -> (values [N], insertion depth [m] or NaN).
+
+    Float64MultiArray: the first two or three values are forces; for a sclera-force message a
+    third value (after F_x, F_y) is the insertion depth, see :func:`split_sclera`.
+    """
+    ft = topics.force_type
+    if ft == "std_msgs/Float64MultiArray":
+        return np.asarray(msg.data, dtype=float), math.nan
+    if ft == "geometry_msgs/Vector3Stamped":
+        msg = msg.vector
+    elif ft == "geometry_msgs/WrenchStamped":
+        msg = msg.wrench.force
+    return np.array([msg.x, msg.y, msg.z], dtype=float) * topics.force_scale_n, math.nan
+
+
+def split_sclera(values: Array, topics: ArmTopics) -> tuple[Array, float]:
+    """Sclera-force values -> ((2,) F_x, F_y [N], insertion depth [m] or NaN)."""
+    if topics.force_type == "std_msgs/Float64MultiArray":
+        f = values[:2] * topics.force_scale_n
+        depth = float(values[2]) * topics.depth_scale_m if values.size > 2 else math.nan
+        return f, depth
+    return values[:2], math.nan
+
+
+def split_tip(values: Array, topics: ArmTopics) -> Array:
+    """Tip-force values -> (3,) [N] (missing components NaN)."""
+    out = np.full(3, math.nan)
+    if topics.force_type == "std_msgs/Float64MultiArray":
+        values = values * topics.force_scale_n
+    out[: min(3, values.size)] = values[:3]
+    return out
+
+
+def read_joints(msg: Any, topics: ArmTopics) -> tuple[Array, Array]:
+    """JointState -> (q (5,), qd (5,)) [m, rad, m/s, rad/s]; by name, else in order."""
+    pos = np.asarray(msg.position, dtype=float)
+    vel = np.asarray(msg.velocity, dtype=float)
+    names = list(msg.name)
+    if names and all(n in names for n in topics.joint_names):
+        idx = [names.index(n) for n in topics.joint_names]
+    else:
+        idx = list(range(5))
+    q = pos[idx] if pos.size >= 5 or names else np.full(5, math.nan)
+    qd = vel[idx] if vel.size >= len(names or range(5)) and vel.size else np.full(5, math.nan)
+    return q, qd
+
+
+def read_command(linear: Any, angular: Any | None, topics: ArmTopics) -> Array:
+    """Command message(s) -> (6,) twist [m/s, rad/s] in ``topics.command_frame`` axes."""
+    if topics.command_type == "vector3_pair":
+        lin, ang = linear, angular
+    else:
+        tw = linear.twist if topics.command_type.endswith("Stamped") else linear
+        lin, ang = tw.linear, tw.angular
+    v = np.array([lin.x, lin.y, lin.z]) * topics.length_scale_m
+    w = (np.zeros(3) if ang is None else np.array([ang.x, ang.y, ang.z])) * topics.angular_scale_radps
+    return np.concatenate([v, w])
+
+
+# ------------------------------------------------------------------ frames
+def body_to_command(twist_b: Array, rot_sb: Array, topics: ArmTopics) -> Array:
+    """Body twist (6,) in {B} -> the twist in the command frame of ``topics``."""
+    if topics.command_frame == "body":
+        return twist_b
+    return np.concatenate([rot_sb @ twist_b[:3], rot_sb @ twist_b[3:]])
+
+
+def command_to_body(twist_c: Array, rot_sb: Array, topics: ArmTopics) -> Array:
+    if topics.command_frame == "body":
+        return twist_c
+    return np.concatenate([rot_sb.T @ twist_c[:3], rot_sb.T @ twist_c[3:]])
+
+
+# ------------------------------------------------------------------ writers (rospy classes)
+def make_command(twist_c: Array, topics: ArmTopics) -> list[tuple[str, Any]]:
+    """(6,) twist [m/s, rad/s] in command axes -> [(topic, message), ...] to publish."""
+    v = twist_c[:3] / topics.length_scale_m
+    w = twist_c[3:] / topics.angular_scale_radps
+    if topics.command_type == "vector3_pair":
+        vec = msg_class("geometry_msgs/Vector3")
+        return [(topics.linear_cmd, vec(*map(float, v))), (topics.angular_cmd, vec(*map(float, w)))]
+    tw = msg_class("geometry_msgs/Twist")()
+    tw.linear.x, tw.linear.y, tw.linear.z = map(float, v)
+    tw.angular.x, tw.angular.y, tw.angular.z = map(float, w)
+    if topics.command_type.endswith("Stamped"):
+        st = msg_class("geometry_msgs/TwistStamped")()
+        st.twist = tw
+        return [(topics.linear_cmd, st)]
+    return [(topics.linear_cmd, tw)]
+
+
+def command_types(topics: ArmTopics) -> dict[str, str]:
+    """Command topic -> message type name."""
+    if topics.command_type == "vector3_pair":
+        return {topics.linear_cmd: "geometry_msgs/Vector3",
+                topics.angular_cmd: "geometry_msgs/Vector3"}
+    return {topics.linear_cmd: topics.command_type}
+
+
+def make_pose(g: Array, topics: ArmTopics) -> Any:
+    """(4, 4) [m] -> a pose message of ``topics.pose_type`` in its units."""
+    x, y, z, w = rot_to_quat(g[:3, :3])
+    p = g[:3, 3] / topics.length_scale_m
+    cls = msg_class(topics.pose_type)
+    msg = cls()
+    inner = msg.transform if topics.pose_type.endswith("TransformStamped") else (
+        msg.pose if topics.pose_type.endswith("PoseStamped") else msg)
+    if topics.pose_type.endswith(("Transform", "TransformStamped")):
+        pos, rot = inner.translation, inner.rotation
+    else:
+        pos, rot = inner.position, inner.orientation
+    pos.x, pos.y, pos.z = map(float, p)
+    rot.x, rot.y, rot.z, rot.w = x, y, z, w
+    return msg
+
+
+def make_force(values_n: Array, topics: ArmTopics, depth_m: float | None = None) -> Any:
+    """Force values [N] (+ depth [m] for Float64MultiArray) -> a message of force_type."""
+    cls = msg_class(topics.force_type)
+    msg = cls()
+    if topics.force_type == "std_msgs/Float64MultiArray":
+        data = [float(v) / topics.force_scale_n for v in values_n]
+        if depth_m is not None:
+            data.append(float(depth_m) / topics.depth_scale_m)
+        msg.data = data
+        return msg
+    vec = np.zeros(3)
+    vec[: min(3, len(values_n))] = values_n[:3]
+    target = msg.vector if topics.force_type.endswith("Vector3Stamped") else (
+        msg.wrench.force if topics.force_type.endswith("WrenchStamped") else msg)
+    target.x, target.y, target.z = map(float, vec)
+    return msg
+
+
+def make_joints(q: Array, qd: Array, topics: ArmTopics) -> Any:
+    msg = msg_class("sensor_msgs/JointState")()
+    msg.name = list(topics.joint_names)
+    msg.position = [float(v) for v in q]
+    msg.velocity = [float(v) for v in qd]
+    return msg
