@@ -19,7 +19,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,45 +72,62 @@ def env_features() -> dict[str, dict[str, object]]:
     return {f.key: f.lerobot() for f in (*OBSERVATION_FEATURES, ACTION_FEATURE)}
 
 
-def check_checkpoint_features(path: Path) -> None:
-    """Fail early, in one line, when a checkpoint's ``config.json`` names input or output
-    features (lerobot's ``input_features`` / ``output_features``) the env does not have."""
-    cfg_path = path / "config.json"
-    if not cfg_path.is_file():
-        return
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ConfigError(f"checkpoint {path}: config.json is not valid JSON ({err})") from None
-    env = env_features()
-    for group in ("input_features", "output_features"):
-        for key, spec in (cfg.get(group) or {}).items():
-            if not key.startswith(("observation.", "action")) or key.startswith(
-                    "observation.images"):
-                continue
-            want = list((spec or {}).get("shape") or [])
-            have = list(env[key]["shape"]) if key in env else None  # type: ignore[arg-type]
-            if have is None or (want and want != have):
-                raise ConfigError(
-                    f"checkpoint {path} was trained for {key} with shape {want}, but the "
-                    f"environment gives {'no ' + key if have is None else f'shape {have}'}: "
-                    f"train it on a sherlearn dataset (sherlearn train --dataset DIR)")
+def _load_policy_fn() -> Callable[..., Any] | None:
+    for mod in ("sherlearn.policies.loader", "sherlearn.policies"):
+        try:
+            fn = getattr(importlib.import_module(mod), "load_policy", None)
+        except ImportError:
+            continue
+        if callable(fn):
+            return fn
+    return None
 
 
 def _checkpoint(path: str, seed: int | None = None) -> Any:
-    try:
-        from sherlearn.policies import load_policy  # type: ignore[attr-defined]
-    except ImportError:
+    """A trained policy through the training module's loader, which refuses a checkpoint
+    whose features differ from the environment's (CheckpointError, one line)."""
+    load_policy = _load_policy_fn()
+    if load_policy is None:
         raise ConfigError(
             f"{path} is a folder, but this build has no checkpoint loader "
             "(sherlearn.policies.load_policy); pass scripted, random or package.module:factory"
-        ) from None
-    check_checkpoint_features(Path(path))
+        )
     try:
         return load_policy(Path(path), env_features())
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except (ValueError, KeyError, FileNotFoundError, OSError) as err:
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ConfigError(f"cannot load the checkpoint {path}: {msg}") from None
+
+
+OperatorLookup = Callable[..., Any]
+"""(mode, posture, seed) -> operator: a policy with reset(seed=) and before_step(env)."""
+OPERATOR_LOOKUPS: list[OperatorLookup] = []
+
+
+def operator_lookup() -> OperatorLookup | None:
+    """The simulated-surgeon factory: a registered one, else sherlearn.teleop's
+    ``make_operator(mode, posture, seed)`` where it is in this build; None otherwise."""
+    if OPERATOR_LOOKUPS:
+        return OPERATOR_LOOKUPS[0]
+    try:
+        from sherlearn.teleop.operators import make_operator  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return make_operator
+
+
+def _operator(seed: int | None = None, mode: str = "bmat", posture: str = "sitting",
+              surgeon_seed: int = 0) -> Any:
+    """One simulated surgeon (skill from ``surgeon_seed``), this trial's noise from ``seed``.
+
+    Without operator models in this build: the scripted surgeon, for every condition."""
+    make = operator_lookup()
+    if make is None:
+        return _scripted(seed)
+    op = make(mode.lower(), posture.lower(), seed=surgeon_seed)
+    if seed is not None:
+        op.reset(seed=seed)
+    return op
 
 
 def _user_factory(target: str, seed: int | None = None) -> Any:
@@ -137,7 +154,7 @@ def _user_factory(target: str, seed: int | None = None) -> Any:
 
 _BUILDERS: dict[str, Callable[..., Any]] = {
     "scripted": _scripted, "random": _random, "checkpoint": _checkpoint,
-    "factory": _user_factory,
+    "factory": _user_factory, "operator": _operator,
 }
 
 
@@ -186,7 +203,24 @@ def _builtin(spec: str) -> PolicyFactory | None:
     return None
 
 
+def _operator_spec(spec: str) -> PolicyFactory | None:
+    """``operator:MODE:POSTURE[:SURGEON_SEED]``, e.g. ``operator:bmat:sitting``."""
+    parts = spec.split(":")
+    if parts[0] != "operator":
+        return None
+    if len(parts) not in (3, 4) or parts[1].lower() not in ("bmat", "bmac") or \
+            parts[2].lower() not in ("sitting", "standing"):
+        raise ConfigError(f"bad operator spec {spec!r}; use operator:bmat|bmac:sitting|standing"
+                          "[:SURGEON_SEED]")
+    if len(parts) == 4 and not parts[3].isdigit():
+        raise ConfigError(f"bad operator spec {spec!r}: SURGEON_SEED must be an integer")
+    opts = (("mode", parts[1].lower()), ("posture", parts[2].lower()),
+            ("surgeon_seed", int(parts[3]) if len(parts) == 4 else 0))
+    return PolicyFactory("operator", options=opts, label=spec)
+
+
 register_resolver(_builtin, first=False)
+register_resolver(_operator_spec, first=False)
 
 
 def resolve_policy(spec: str) -> PolicyFactory:
@@ -326,9 +360,12 @@ def run_jobs(jobs: Sequence[EpisodeJob], workers: int | None = None,
             results.append(run_job(job))
             bar(results[-1])
     else:
-        # fork is fast; after torch is loaded (checkpoint policies) spawn avoids its threads
-        method = "spawn" if "torch" in sys.modules else "fork"
-        with mp.get_context(method).Pool(workers, maxtasksperchild=None) as pool:
+        # forkserver: workers fork from a clean, single-threaded server that has the simulator
+        # imported (fork from a threaded parent, e.g. after torch, may deadlock)
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["sherlearn.evaluate", "sherlearn.env.vessel_env",
+                                    "sherlearn.rollout"])
+        with ctx.Pool(workers) as pool:
             for res in pool.imap_unordered(run_job, jobs, chunksize=1):
                 results.append(res)
                 bar(res)
@@ -386,6 +423,8 @@ def metrics_document(results: Sequence[EpisodeResult], condition: dict[str, Any]
         row["seed"] = r.seed
         row["index"] = r.index
         row["task"] = r.task
+        if r.condition:
+            row["condition"] = r.condition
         if r.video:
             row["video"] = r.video
         per.append(row)
@@ -424,7 +463,7 @@ def load_trace(path: Path) -> dict[str, NDArray[np.float32]]:
         return {k.replace("__", "."): z[k] for k in z.files}
 
 
-def record_results(root: Path, results: Iterable[EpisodeResult], fps: int = 100,
+def record_results(root: Path, results: Sequence[EpisodeResult], fps: int = 100,
                    repo_id: str = "local/sherlearn-eval") -> Path:
     """Write the rollouts as a LeRobot dataset through sherlearn.record's EpisodeWriter; the
     condition of each episode holds its condition, seed and outcome."""
@@ -434,12 +473,8 @@ def record_results(root: Path, results: Iterable[EpisodeResult], fps: int = 100,
         raise MissingDependencyError(
             f"--record needs sherlearn.record (the recorder), not in this build ({err})"
         ) from None
-    if root.exists() and any(root.iterdir()):
-        raise ConfigError(f"--record {root} exists and is not empty; choose a new folder")
-    if root.exists():
-        root.rmdir()
-    writer = EpisodeWriter.create(root, repo_id=repo_id, fps=fps, robot_type="sher_pair",
-                                  use_video=False)
+    writer = EpisodeWriter.create(root, repo_id=repo_id, fps=fps, use_video=False,
+                                  checkpoint_every=max(1, len(results)))
     for r in results:
         if r.frames is None:
             raise ConfigError("internal: results have no frames; make_jobs(keep_frames=True)")

@@ -83,7 +83,7 @@ class EpisodeMetrics:
     def to_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in asdict(self).items() if k != "arms"}
         out["arms"] = {a: asdict(m) for a, m in self.arms.items()}
-        return _clean(out)
+        return jsonable(out)
 
 
 ARM_METRICS: tuple[str, ...] = tuple(ArmMetrics.__dataclass_fields__)
@@ -91,12 +91,12 @@ EPISODE_METRICS: tuple[str, ...] = ("completion_time_s", "pins_touched", "retina
                                     "tracking_error_mean_um", "tracking_error_max_um")
 
 
-def _clean(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
     """JSON-ready: NaN and inf become None, numpy scalars become Python numbers."""
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, (np.floating, float)):
         f = float(obj)
         return f if math.isfinite(f) else None
@@ -295,7 +295,7 @@ def _summary(values: Sequence[float | None]) -> dict[str, float | int | None]:
     x = x[np.isfinite(x)]
     if not x.size:
         return {"n": 0, "mean": None, "sd": None, "min": None, "max": None}
-    return _clean({"n": int(x.size), "mean": float(x.mean()),
+    return jsonable({"n": int(x.size), "mean": float(x.mean()),
                    "sd": float(x.std(ddof=1)) if x.size > 1 else 0.0,
                    "min": float(x.min()), "max": float(x.max())})
 
@@ -324,4 +324,4 @@ def aggregate(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]]) -> dict[st
     out["completion_time_success_s"] = _summary(done)
     out["arms"] = {arm: {m: _summary([r["arms"][arm].get(m) for r in rows]) for m in ARM_METRICS}
                    for arm in ARMS}
-    return _clean(out)
+    return jsonable(out)

@@ -27,7 +27,7 @@ class ReportFiles:
 def build_report(episodes: Sequence[ReportEpisode], output: Path,
                  title: str = "sherlearn report", note: str = "") -> ReportFiles:
     """Write report.md, report.html (figures embedded), report.json and figures/*.png."""
-    from sherlearn.metrics import _clean
+    from sherlearn.metrics import jsonable
     from sherlearn.report import figures as figs
     from sherlearn.report import render, tables
 
@@ -76,7 +76,7 @@ def build_report(episodes: Sequence[ReportEpisode], output: Path,
     page = output / "report.html"
     page.write_text(render.html_page(title, intro, sections, figures))
     data = output / "report.json"
-    data.write_text(json.dumps(_clean({
+    data.write_text(json.dumps(jsonable({
         "conditions": {k: _summary_dict(s) for k, s in summary.items()},
         "p_values": pvals, "paper_comparison": paper,
     }), indent=2, allow_nan=False))

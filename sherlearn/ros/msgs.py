@@ -74,51 +74,47 @@ def read_pose(msg: Any, topics: ArmTopics) -> Array:
     return g
 
 
-def read_force(msg: Any, topics: ArmTopics) -> tuple[Array, float]:
-    """Force message -> (values [N], insertion depth [m] or NaN).
-
-    Float64MultiArray: the first two or three values are forces; for a sclera-force message a
-    third value (after F_x, F_y) is the insertion depth, see :func:`split_sclera`.
-    """
+def read_force(msg: Any, topics: ArmTopics) -> Array:
+    """Force message -> its raw values (message units; see :func:`split_sclera`)."""
     ft = topics.force_type
     if ft == "std_msgs/Float64MultiArray":
-        return np.asarray(msg.data, dtype=float), math.nan
+        return np.asarray(msg.data, dtype=float)
     if ft == "geometry_msgs/Vector3Stamped":
         msg = msg.vector
     elif ft == "geometry_msgs/WrenchStamped":
         msg = msg.wrench.force
-    return np.array([msg.x, msg.y, msg.z], dtype=float) * topics.force_scale_n, math.nan
+    return np.array([msg.x, msg.y, msg.z], dtype=float)
 
 
 def split_sclera(values: Array, topics: ArmTopics) -> tuple[Array, float]:
-    """Sclera-force values -> ((2,) F_x, F_y [N], insertion depth [m] or NaN)."""
-    if topics.force_type == "std_msgs/Float64MultiArray":
-        f = values[:2] * topics.force_scale_n
-        depth = float(values[2]) * topics.depth_scale_m if values.size > 2 else math.nan
-        return f, depth
-    return values[:2], math.nan
+    """Raw sclera-force values -> ((2,) F_x, F_y [N], insertion depth [m] or NaN).
+
+    A Float64MultiArray may carry the insertion depth as its third value.
+    """
+    f = np.full(2, math.nan)
+    f[: min(2, values.size)] = values[:2] * topics.force_scale_n
+    depth = math.nan
+    if topics.force_type == "std_msgs/Float64MultiArray" and values.size > 2:
+        depth = float(values[2]) * topics.depth_scale_m
+    return f, depth
 
 
 def split_tip(values: Array, topics: ArmTopics) -> Array:
-    """Tip-force values -> (3,) [N] (missing components NaN)."""
+    """Raw tip-force values -> (3,) [N] (missing components NaN)."""
     out = np.full(3, math.nan)
-    if topics.force_type == "std_msgs/Float64MultiArray":
-        values = values * topics.force_scale_n
-    out[: min(3, values.size)] = values[:3]
+    out[: min(3, values.size)] = values[:3] * topics.force_scale_n
     return out
 
 
 def read_joints(msg: Any, topics: ArmTopics) -> tuple[Array, Array]:
     """JointState -> (q (5,), qd (5,)) [m, rad, m/s, rad/s]; by name, else in order."""
+    names = list(msg.name)
+    idx = ([names.index(n) for n in topics.joint_names]
+           if names and all(n in names for n in topics.joint_names) else list(range(5)))
     pos = np.asarray(msg.position, dtype=float)
     vel = np.asarray(msg.velocity, dtype=float)
-    names = list(msg.name)
-    if names and all(n in names for n in topics.joint_names):
-        idx = [names.index(n) for n in topics.joint_names]
-    else:
-        idx = list(range(5))
-    q = pos[idx] if pos.size >= 5 or names else np.full(5, math.nan)
-    qd = vel[idx] if vel.size >= len(names or range(5)) and vel.size else np.full(5, math.nan)
+    q = pos[idx] if pos.size > max(idx) else np.full(5, math.nan)
+    qd = vel[idx] if vel.size > max(idx) else np.full(5, math.nan)
     return q, qd
 
 

@@ -1,0 +1,71 @@
+"""``sherlearn record``: record sessions into a LeRobot dataset, with a full-rate MCAP log."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "record", help="record episodes into a LeRobot v3.0 dataset (+ a full-rate MCAP log)",
+        description="Record episodes on the simulated SHER pair (default: the scripted "
+        "surgeon, BMAT, sitting) with the safety layer in the loop, into a LeRobot v3.0 "
+        "dataset that stores the nominal command as `action` and the safety layer's decision "
+        "as `safety.*`, plus a full-rate MCAP log beside it. Keys when a terminal is attached: "
+        "right arrow = end the episode early (saved), left arrow = re-record it, esc = stop. "
+        "Ctrl-C discards only the episode in progress.",
+    )
+    p.add_argument("--episodes", type=int, default=1, help="episodes to save (default 1)")
+    p.add_argument("--root", type=Path, required=True, help="dataset folder")
+    p.add_argument("--repo-id", default="sherlearn/demos",
+                   help="dataset repo id (a label offline; default sherlearn/demos)")
+    p.add_argument("--fps", type=int, default=100,
+                   help="dataset fps; must divide the 100 Hz control rate (default 100)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of episode 0; episode i uses seed+i (default 0)")
+    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
+                   help="safety-layer mode (default barrier)")
+    p.add_argument("--mode", default="bmat", choices=["bmat", "bmac"],
+                   help="bimanual teleoperation or cooperative (default bmat)")
+    p.add_argument("--posture", default="sitting", choices=["sitting", "standing"],
+                   help="operator posture (default sitting)")
+    p.add_argument("--operator", default="scripted",
+                   help="operator name, or package.module:factory (default scripted)")
+    p.add_argument("--resume", action="store_true",
+                   help="append to the dataset at --root (fps, features, robot type must match)")
+    p.add_argument("--episode-time-s", type=float, default=60.0,
+                   help="longest episode in seconds (default 60)")
+    p.add_argument("--reset-time-s", type=float, default=0.0,
+                   help="reset phase between episodes in seconds (default 0)")
+    p.add_argument("--video", action="store_true",
+                   help="also record observation.images.microscope (MUJOCO_GL=egl)")
+    p.add_argument("--video-size", type=int, nargs=2, default=[240, 240],
+                   metavar=("H", "W"), help="microscope image size (default 240 240)")
+    p.add_argument("--log", type=Path, default=None,
+                   help="MCAP log file (default <root>.logs/session-<UTC>.mcap)")
+    p.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    p.add_argument("--no-keyboard", action="store_true", help="do not listen for keys")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--checkpoint-every", type=int, default=1,
+                   help="commit the dataset every N episodes (1: a kill loses only the "
+                   "episode in progress; default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sherlearn.record.session import RecordConfig, record_session
+
+    cfg = RecordConfig(
+        root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=args.fps,
+        seed=args.seed, safety=args.safety, mode=args.mode, posture=args.posture,
+        operator=args.operator, resume=args.resume, episode_time_s=args.episode_time_s,
+        reset_time_s=args.reset_time_s, video=args.video, video_size=tuple(args.video_size),
+        log=not args.no_log, log_path=args.log, keyboard=False if args.no_keyboard else None,
+        progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
+    )
+    res = record_session(cfg)
+    log = f"; log {res.log_path}" if res.log_path else ""
+    print(f"{len(res.saved)} episode(s) saved this session ({res.discarded} discarded); "
+          f"{res.total_episodes} in {cfg.root}{log}")
+    return 0

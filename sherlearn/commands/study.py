@@ -1,0 +1,105 @@
+"""``sherlearn study``: the paper's experiment in silico, then its report.
+
+    {BMAC, BMAT} x {sitting, standing}, DAYS x TRIALS_PER_DAY trials each (paper: 5 x 10)
+      -> one simulated expert surgeon per condition (sherlearn.teleop's operator models;
+         skill from --seed, each trial's noise from its own seed)
+      -> all trials in one worker pool, safety layer in the loop (default: the paper's law)
+      -> OUTPUT/<posture>_<mode>/metrics.json per condition -> OUTPUT/report/
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+CONDITIONS = (("BMAC", "sitting"), ("BMAC", "standing"), ("BMAT", "sitting"),
+              ("BMAT", "standing"))
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "study", help="the paper's BMAC/BMAT x sitting/standing study in simulation + report",
+        description="Run the paper's vessel-following study in silico: BMAC and BMAT, sitting "
+        "and standing, DAYS x TRIALS_PER_DAY trials per condition with the simulated "
+        "surgeon models, then write the report (tables beside the paper's, Welch p-values, "
+        "figures). The full study (5 x 10 x 4 = 200 trials) takes about 15 minutes on 2 CPUs.",
+    )
+    p.add_argument("--output", type=Path, default=Path("outputs/study"),
+                   help="folder for per-condition metrics and the report (default outputs/study)")
+    p.add_argument("--days", type=int, default=5, help="days per condition (default 5)")
+    p.add_argument("--trials-per-day", type=int, default=10, help="trials per day (default 10)")
+    p.add_argument("--conditions", nargs="+", default=None, metavar="POSTURE_MODE",
+                   help="subset, e.g. sitting_BMAT standing_BMAC (default: all four)")
+    p.add_argument("--safety", default="paper", choices=["barrier", "paper", "off"],
+                   help="safety-layer mode (default paper: the paper's AFC law)")
+    p.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all)")
+    p.add_argument("--time-limit-s", type=float, default=60.0,
+                   help="trial time limit in seconds (default 60)")
+    p.set_defaults(func=run)
+
+
+def _conditions(names: list[str] | None) -> list[tuple[str, str]]:
+    from sherlearn.errors import ConfigError
+
+    if not names:
+        return list(CONDITIONS)
+    known = {f"{posture}_{mode}".lower(): (mode, posture) for mode, posture in CONDITIONS}
+    out = []
+    for n in names:
+        if n.lower() not in known:
+            raise ConfigError(f"unknown condition {n!r}; choose from: "
+                              + ", ".join(f"{p}_{m}" for m, p in CONDITIONS))
+        out.append(known[n.lower()])
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from sherlearn import evaluate as ev
+    from sherlearn.errors import ConfigError
+    from sherlearn.report import report_from_paths
+
+    if args.days < 1 or args.trials_per_day < 1:
+        raise ConfigError("--days and --trials-per-day must be >= 1")
+    conds = _conditions(args.conditions)
+    fallback = ev.operator_lookup() is None
+    if fallback:
+        print("sherlearn study: no operator models in this build (sherlearn.teleop.operators."
+              "make_operator); every condition runs the scripted surgeon, so the conditions "
+              "will not differ", file=sys.stderr)
+    per_cond = args.days * args.trials_per_day
+    jobs, folders = [], []
+    for ci, (mode, posture) in enumerate(conds):
+        policy = ev.PolicyFactory("operator", options=(
+            ("mode", mode.lower()), ("posture", posture), ("surgeon_seed", args.seed)),
+            label=f"{posture} {mode}")
+        base = args.seed * 100_000 + ci * 10_000
+        for d in range(args.days):
+            for t in range(args.trials_per_day):
+                k = d * args.trials_per_day + t
+                jobs += ev.make_jobs(policy, 1, seed=base + k, safety=args.safety,
+                                     time_limit_s=args.time_limit_s, start_index=ci * per_cond + k,
+                                     condition={"mode": mode, "posture": posture,
+                                                "day": d + 1, "trial": t + 1})
+        folders.append(args.output / f"{posture}_{mode}")
+    print(f"{len(jobs)} trials: {len(conds)} conditions x {args.days} days x "
+          f"{args.trials_per_day} trials, safety {args.safety}")
+    t0 = time.perf_counter()
+    results = ev.run_jobs(jobs, args.workers)
+    wall = time.perf_counter() - t0
+    for ci, ((mode, posture), folder) in enumerate(zip(conds, folders, strict=True)):
+        mine = [r for r in results if ci * per_cond <= r.index < (ci + 1) * per_cond]
+        ev.write_eval_output(folder, mine, {"mode": mode, "posture": posture},
+                             extra={"safety": args.safety, "operator": "scripted" if fallback
+                                    else "sherlearn.teleop.operators", "seed": args.seed},
+                             figures=False)
+    note = (f"In-silico replication: {args.days} days x {args.trials_per_day} trials per "
+            f"condition, safety mode {args.safety}, study seed {args.seed}; "
+            f"{len(jobs)} trials in {wall:.0f} s.")
+    files = report_from_paths(folders, args.output / "report",
+                              title="sherlearn study: BMAC vs BMAT, sitting vs standing",
+                              note=note)
+    print(f"{len(jobs)} trials in {wall:.0f} s; report in {files.markdown} and {files.html}")
+    return 0

@@ -1,0 +1,219 @@
+"""lerobot's own ACT and diffusion policies, configured for sherlearn's features.
+
+    observation.state         -> lerobot OBS_STATE        (FeatureType.STATE)
+    observation.sclera_force  -> OBS_ENV_STATE            (FeatureType.ENV)
+    observation.images.*      -> VISUAL (only with images=True and a dataset that has them)
+    action                    -> ACTION: the nominal twist
+
+lerobot's models and losses are used unchanged (``ACTPolicy.forward``: L1 + KL of its VAE;
+``DiffusionPolicy.forward``: the denoising loss) and so are their ``select_action`` queues at
+run time. The normalisation is ours (:class:`~sherlearn.policies.checkpoint.Normalizer`, the
+dataset's lerobot stats, in the lerobot modes: MEAN_STD for ACT, MIN_MAX for diffusion's state
+and action) so that it is stored in the same safetensors file as every other policy kind.
+Defaults are sized for CPU (dim_model 256, 2 encoder layers; diffusion down_dims 64-128-256).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from sherlearn.errors import ConfigError
+from sherlearn.policies.checkpoint import Normalizer
+from sherlearn.policies.data import ACTION_KEY, Columns, window
+
+STATE, FORCE = "observation.state", "observation.sclera_force"
+ENV_STATE = "observation.environment_state"  # lerobot's key for the sclera force here
+
+# lerobot config overrides, per kind (CPU-sized; no pretrained backbone: nothing downloads)
+ACT_DEFAULTS: dict[str, Any] = {
+    "chunk_size": 20, "n_action_steps": 10, "dim_model": 256, "n_heads": 8,
+    "dim_feedforward": 1024, "n_encoder_layers": 2, "n_decoder_layers": 1,
+    "n_vae_encoder_layers": 2, "latent_dim": 32, "dropout": 0.1, "kl_weight": 10.0,
+    "pretrained_backbone_weights": None,
+}
+DIFFUSION_DEFAULTS: dict[str, Any] = {
+    "n_obs_steps": 2, "horizon": 16, "n_action_steps": 8, "down_dims": [64, 128, 256],
+    "diffusion_step_embed_dim": 64, "noise_scheduler_type": "DDIM", "num_train_timesteps": 100,
+    "num_inference_steps": 10, "pretrained_backbone_weights": None, "use_group_norm": True,
+    "crop_shape": None,
+}
+
+
+def _lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dict[str, Any]
+                    ) -> Any:
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    inputs = {}
+    for key, shape in shapes.items():
+        if key == ACTION_KEY:
+            continue
+        ftype = (FeatureType.STATE if key == STATE else FeatureType.ENV if key == ENV_STATE
+                 else FeatureType.VISUAL)
+        inputs[key] = PolicyFeature(type=ftype, shape=tuple(shape))
+    outputs = {ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=tuple(shapes[ACTION_KEY]))}
+    common = {"input_features": inputs, "output_features": outputs, "device": "cpu",
+              "push_to_hub": False}
+    if kind == "act":
+        from lerobot.policies.act.configuration_act import ACTConfig
+
+        return ACTConfig(**common, **overrides)
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+    over = dict(overrides)
+    over["down_dims"] = tuple(over["down_dims"])
+    return DiffusionConfig(**common, **over)
+
+
+def _policy_class(kind: str) -> Any:
+    if kind == "act":
+        from lerobot.policies.act.modeling_act import ACTPolicy
+
+        return ACTPolicy
+    from sherlearn.errors import MissingDependencyError
+
+    try:
+        import diffusers  # noqa: F401
+    except ImportError as err:
+        raise MissingDependencyError(
+            "lerobot's diffusion policy needs diffusers: pip install 'diffusers>=0.38,<0.40' "
+            "(lerobot[diffusion])") from err
+    from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
+
+    return DiffusionPolicy
+
+
+def _norm_stats(kind: str, stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """lerobot's modes as mean/std: ACT MEAN_STD; diffusion MIN_MAX (state, action) to [-1, 1]."""
+    out = {}
+    for key, st in stats.items():
+        if kind == "diffusion" and not key.startswith("observation.images"):
+            lo, hi = np.asarray(st["min"]), np.asarray(st["max"])
+            out[key] = {"mean": (hi + lo) / 2, "std": (hi - lo) / 2}
+        else:
+            out[key] = {"mean": st["mean"], "std": st["std"]}
+    return out
+
+
+class LerobotModule(nn.Module):
+    """A lerobot policy plus our normalisation; ``forward(batch)`` is lerobot's own loss."""
+
+    def __init__(self, kind: str, lr_config: Any, shapes: dict[str, tuple[int, ...]],
+                 stats: dict[str, dict[str, Any]] | None = None) -> None:
+        super().__init__()
+        self.kind = kind
+        self.policy = _policy_class(kind)(lr_config)
+        flat = {k: int(np.prod(s)) for k, s in shapes.items() if not k.startswith("observation.images")}
+        self.norm = Normalizer(stats=_norm_stats(kind, stats) if stats else None, shapes=flat)
+        self.keys = [k for k in flat if k != ACTION_KEY]
+
+    def normalise(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        out = dict(batch)
+        for k in (*self.keys, ACTION_KEY):
+            if k in out:
+                out[k] = self.norm(k, out[k])
+        return out
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        loss, info = self.policy.forward(self.normalise(batch))
+        return loss, {k: float(v) for k, v in (info or {}).items() if np.isscalar(v)}
+
+
+@dataclass
+class LerobotLearner:
+    """ACT or diffusion on the columns of a dataset."""
+
+    kind: str
+    columns: Columns
+    overrides: dict[str, Any]
+    module: LerobotModule
+
+    @classmethod
+    def create(cls, kind: str, columns: Columns, chunk: int | None = None,
+               n_action_steps: int | None = None, images: bool = False) -> LerobotLearner:
+        if images:
+            if not columns.image_keys:
+                raise ConfigError(f"--images: dataset {columns.root} has no camera features")
+            raise ConfigError("--images: camera features are not wired into the in-memory "
+                              "sampler yet; train state-only (drop --images)")
+        over = dict(ACT_DEFAULTS if kind == "act" else DIFFUSION_DEFAULTS)
+        size_key = "chunk_size" if kind == "act" else "horizon"
+        if chunk:
+            over[size_key] = chunk
+        if n_action_steps:
+            over["n_action_steps"] = n_action_steps
+        over["n_action_steps"] = min(over["n_action_steps"], over[size_key])
+        shapes = {STATE: columns.specs[STATE].shape, ENV_STATE: columns.specs[FORCE].shape,
+                  ACTION_KEY: columns.specs[ACTION_KEY].shape}
+        stats = {STATE: columns.stats[STATE], ENV_STATE: columns.stats[FORCE],
+                 ACTION_KEY: columns.stats[ACTION_KEY]}
+        try:
+            lr_cfg = _lerobot_config(kind, shapes, over)
+        except (ValueError, NotImplementedError) as err:
+            raise ConfigError(f"lerobot {kind} config: {err}") from err
+        return cls(kind, columns, over, LerobotModule(kind, lr_cfg, shapes, stats))
+
+    @property
+    def _cfg(self) -> Any:
+        return self.module.policy.config
+
+    def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        c, cfg = self.columns, self._cfg
+        idx = rng.integers(0, c.num_frames, size=batch_size)
+        act, pad = window(c.arrays[ACTION_KEY], idx, np.asarray(cfg.action_delta_indices),
+                          c.ep_start, c.ep_end)
+        out = {ACTION_KEY: torch.from_numpy(act), "action_is_pad": torch.from_numpy(pad)}
+        obs_offsets = cfg.observation_delta_indices
+        for src, dst in ((STATE, STATE), (FORCE, ENV_STATE)):
+            if obs_offsets is None:
+                out[dst] = torch.from_numpy(c.arrays[src][idx])
+            else:
+                val, _ = window(c.arrays[src], idx, np.asarray(obs_offsets), c.ep_start, c.ep_end)
+                out[dst] = torch.from_numpy(val)
+        return out
+
+    def checkpoint_config(self) -> dict[str, Any]:
+        specs = self.columns.specs
+        return {
+            "kind": self.kind,
+            "features": {"inputs": {STATE: specs[STATE].to_json(), FORCE: specs[FORCE].to_json()},
+                         "action": specs[ACTION_KEY].to_json()},
+            "model": {"lerobot_overrides": self.overrides,
+                      "lerobot_type": self._cfg.type,
+                      "shapes": {STATE: list(specs[STATE].shape), ENV_STATE: list(specs[FORCE].shape),
+                                 ACTION_KEY: list(specs[ACTION_KEY].shape)}},
+            "dataset": {"root": self.columns.root, "frames": self.columns.num_frames,
+                        "episodes": self.columns.num_episodes, "fps": self.columns.fps},
+        }
+
+
+class LerobotActor:
+    """Acting through lerobot's ``select_action`` (its own action queue / observation history)."""
+
+    def __init__(self, module: LerobotModule) -> None:
+        self.module = module.eval()
+
+    def reset(self) -> None:
+        self.module.policy.reset()
+
+    @torch.no_grad()
+    def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        batch = {STATE: torch.as_tensor(obs[STATE])[None],
+                 ENV_STATE: torch.as_tensor(obs[FORCE])[None]}
+        action = self.module.policy.select_action(self.module.normalise(batch))
+        return self.module.norm.inverse(ACTION_KEY, action)[0].numpy()
+
+
+def build(config: dict[str, Any]) -> tuple[nn.Module, Callable[[], LerobotActor]]:
+    m = config["model"]
+    kind = config["kind"]
+    shapes = {k: tuple(v) for k, v in m["shapes"].items()}
+    module = LerobotModule(kind, _lerobot_config(kind, shapes, dict(m["lerobot_overrides"])),
+                           shapes)
+    return module, lambda: LerobotActor(module)

@@ -1,0 +1,84 @@
+"""MCAP session log -> LeRobot dataset with the same (state) features: ``sherlearn convert``.
+
+    read_session(log) -> attempts -> saved ones, in order -> every ``stride``-th tick
+      -> EpisodeWriter (create or resume) -> dataset + conditions
+
+Only attempts the session saved are converted (re-recorded or interrupted ones are skipped,
+unless ``include_unsaved``); each keeps its task and condition. Images are not in the log, so
+the dataset is state-only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sherlearn.errors import ConfigError, DatasetError
+from sherlearn.record.dataset import DEFAULT_REPO_ID, DEFAULT_ROBOT_TYPE, EpisodeWriter
+from sherlearn.record.mcap_log import feature_names_match, read_session
+
+
+@dataclass
+class ConvertResult:
+    episodes: list[int] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    truncated: bool = False
+    fps: int = 0
+
+
+def convert_log(log: str | Path, root: str | Path, repo_id: str | None = None,
+                fps: int | None = None, resume: bool = False, salvage: bool = False,
+                include_unsaved: bool = False) -> ConvertResult:
+    """Write the saved episodes of the session log ``log`` into the dataset at ``root``.
+
+    Args:
+        fps: dataset fps (default: the session's dataset fps); must divide the control rate.
+        resume: append to an existing dataset (fps, features, robot type must match).
+        salvage: accept a truncated log (a killed session): convert its complete attempts.
+        include_unsaved: also convert attempts that were discarded or cut off.
+    """
+    info, attempts = read_session(log, salvage=salvage)
+    meta = info.meta
+    if diff := feature_names_match(meta):
+        raise DatasetError(f"{log}: its features differ from this sherlearn's: "
+                           + "; ".join(diff))
+    rate = float(meta["control_rate_hz"])
+    fps = int(fps if fps is not None else meta.get("dataset_fps", round(rate)))
+    ratio = rate / fps if fps > 0 else 0.0
+    stride = round(ratio)
+    if fps < 1 or stride < 1 or abs(ratio - stride) > 1e-6:
+        n = round(rate)
+        valid = ", ".join(str(d) for d in range(n, 0, -1) if n % d == 0)
+        raise ConfigError(f"--fps {fps} does not divide the log's {rate:g} Hz rate; choose one "
+                          f"of: {valid}")
+    repo_id = repo_id or meta.get("repo_id", DEFAULT_REPO_ID)
+    robot_type = meta.get("robot_type", DEFAULT_ROBOT_TYPE)
+    result = ConvertResult(fps=fps)
+    writer: EpisodeWriter | None = None
+    try:
+        for att in attempts:
+            if att.status != "saved" and not include_unsaved:
+                result.skipped.append(f"attempt {att.attempt} ({att.status}"
+                                      f"{': ' + att.reason if att.reason else ''})")
+                continue
+            if not att.frames:
+                result.skipped.append(f"attempt {att.attempt} (no frames)")
+                continue
+            if writer is None:
+                writer = (EpisodeWriter.resume(root, repo_id, fps, robot_type)
+                          if resume else EpisodeWriter.create(root, repo_id, fps, robot_type))
+            for frame in att.frames[::stride]:
+                writer.add_frame(frame, att.task)
+            cond = {**att.condition, "fps": fps, "source": "sherlearn convert",
+                    "log": {"file": Path(log).name, "attempt": att.attempt,
+                            "status": att.status, "episode_index": att.episode_index}}
+            result.episodes.append(writer.save_episode(cond))
+    finally:
+        if writer is not None:
+            writer.finalize()
+    result.truncated = info.truncated
+    if not result.episodes:
+        raise DatasetError(f"{log} holds no saved episode to convert"
+                           + (f" (skipped: {', '.join(result.skipped)})" if result.skipped
+                              else ""))
+    return result

@@ -1,0 +1,563 @@
+"""A thin, crash-safe layer over lerobot's own ``LeRobotDataset`` (v3.0).
+
+    add_frame* -> save_episode(condition) -> [finalize + commit]      (one saved episode)
+    add_frame* -> discard_episode()                                   (re-record / interrupted)
+
+The dataset on disk is always a plain LeRobot v3.0 dataset that
+``LeRobotDataset(repo_id, root=DIR)`` loads unchanged. Two things are added beside it, in
+``meta/sherlearn.json`` (written atomically, ``os.replace``):
+
+- ``conditions``: each saved episode's condition (mode, posture, operator, seed, safety mode,
+  ...), keyed by episode index; :func:`read_conditions` returns them.
+- ``commit``: the last state in which the dataset was complete and consistent (the data,
+  episode-metadata and video files that existed then, and the bytes of ``info.json``,
+  ``stats.json`` and ``tasks.parquet``).
+
+Crash safety. lerobot keeps a ``ParquetWriter`` open across episodes and writes the parquet
+footers only in ``finalize()``; ``info.json`` is rewritten at every ``save_episode``. A process
+killed between the two leaves a dataset that does not load. So, by default
+(``checkpoint_every=1``), :meth:`EpisodeWriter.save_episode` finalizes the dataset after every
+saved episode and records a commit; the next episode reopens it with
+``LeRobotDataset.resume``. A SIGKILL while an episode is being recorded (nothing of it is on disk
+yet, apart from staged images) leaves every saved episode loadable as is. A SIGKILL inside the
+short save window leaves files the commit does not list: :func:`recover` (which
+:meth:`EpisodeWriter.resume` runs first) rolls them back to the commit, and :func:`load_dataset`
+refuses such a dataset with a message that says so. Ctrl-C is deferred while an episode is saved.
+
+State-only saves. lerobot 0.6.1's ``save_episode`` spends most of its time in ``embed_images``, a
+per-row ``datasets.map`` that embeds image bytes, even when the dataset has no image feature (then
+it returns its input unchanged). With ``fast_save=True`` (default) and no image/video feature,
+that one call is skipped for the duration of our ``save_episode`` (see :func:`_skip_embed_images`);
+everything else is lerobot's own writer. ``tests/test_record_dataset.py`` checks that the parquet
+tables written either way are identical.
+
+Heavy imports (lerobot, torch, datasets) happen inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import json
+import logging
+import os
+import shutil
+import signal
+import threading
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sherlearn.errors import DatasetError
+from sherlearn.features import lerobot_features
+
+if TYPE_CHECKING:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+SIDECAR = "meta/sherlearn.json"
+SIDECAR_FORMAT = 1
+DEFAULT_REPO_ID = "sherlearn/demos"
+DEFAULT_ROBOT_TYPE = "sher_pair"
+MICROSCOPE_KEY = "observation.images.microscope"
+_SNAPSHOT_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
+_TRACKED_DIRS = ("data", "meta/episodes", "videos")
+_LEROBOT_DEFAULT_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+
+log = logging.getLogger(__name__)
+
+
+# ---------------------------------------------------------------------------- features
+def dataset_features(use_video: bool = False,
+                     video_size: tuple[int, int] = (480, 480)) -> dict[str, dict[str, Any]]:
+    """The ``features`` of a sherlearn dataset: the state features, plus the microscope video.
+
+    Args:
+        use_video: add ``observation.images.microscope`` (dtype ``video``).
+        video_size: (height, width) of the microscope image [px].
+    """
+    feats = lerobot_features()
+    if use_video:
+        h, w = video_size
+        feats[MICROSCOPE_KEY] = {"dtype": "video", "shape": (h, w, 3),
+                                 "names": ["height", "width", "channels"]}
+    return feats
+
+
+def _norm_feature(ft: Mapping[str, Any]) -> tuple[str, tuple[int, ...], tuple[str, ...] | None]:
+    names = ft.get("names")
+    if isinstance(names, Mapping):  # lerobot allows {"motors": [...]}
+        names = [n for v in names.values() for n in v]
+    return (str(ft["dtype"]), tuple(int(s) for s in ft["shape"]),
+            tuple(names) if names is not None else None)
+
+
+def feature_mismatch(have: Mapping[str, Mapping[str, Any]],
+                     want: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Human-readable differences between a dataset's features and the ones asked for."""
+    have = {k: v for k, v in have.items() if k not in _LEROBOT_DEFAULT_KEYS}
+    want = {k: v for k, v in want.items() if k not in _LEROBOT_DEFAULT_KEYS}
+    out = []
+    if missing := sorted(set(want) - set(have)):
+        out.append(f"not in the dataset: {', '.join(missing)}")
+    if extra := sorted(set(have) - set(want)):
+        out.append(f"only in the dataset: {', '.join(extra)}")
+    for key in sorted(set(have) & set(want)):
+        (hd, hs, hn), (wd, ws, wn) = _norm_feature(have[key]), _norm_feature(want[key])
+        if hd != wd:
+            out.append(f"{key} dtype: dataset {hd}, asked {wd}")
+        if hs != ws:
+            out.append(f"{key} shape: dataset {hs}, asked {ws}")
+        elif hn is not None and wn is not None and hn != wn:
+            out.append(f"{key} names differ")
+    return out
+
+
+# ---------------------------------------------------------------------------- sidecar
+def _sidecar_path(root: Path) -> Path:
+    return root / SIDECAR
+
+
+def _read_sidecar(root: Path) -> dict[str, Any] | None:
+    path = _sidecar_path(root)
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} is corrupt ({err}); it holds the episode conditions") from None
+    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
+        raise DatasetError(f"{path}: unknown format {data.get('format')!r}, expected "
+                           f"{SIDECAR_FORMAT}")
+    return data
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _tracked_files(root: Path) -> list[str]:
+    out = []
+    for d in _TRACKED_DIRS:
+        base = root / d
+        if base.is_dir():
+            out += [p.relative_to(root).as_posix() for p in base.rglob("*") if p.is_file()]
+    return sorted(out)
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    snap = {}
+    for rel in _SNAPSHOT_FILES:
+        p = root / rel
+        if p.exists():
+            snap[rel] = base64.b64encode(p.read_bytes()).decode("ascii")
+    return snap
+
+
+def _info(root: Path) -> dict[str, Any]:
+    path = root / "meta/info.json"
+    if not path.exists():
+        raise DatasetError(f"no LeRobot dataset at {root} (meta/info.json is missing)")
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} is corrupt: {err}") from None
+    if not isinstance(info, dict) or "features" not in info or "fps" not in info:
+        raise DatasetError(f"{path} is not a LeRobot info.json (no features/fps)")
+    return info
+
+
+def _uncommitted(root: Path, side: Mapping[str, Any]) -> list[str]:
+    """What differs from the last commit (empty: the dataset is as committed)."""
+    commit = side["commit"]
+    now = set(_tracked_files(root))
+    listed = set(commit["files"])
+    diff = [f"new file {f}" for f in sorted(now - listed)]
+    diff += [f"missing file {f}" for f in sorted(listed - now)]
+    snap = _snapshot(root)
+    for rel in _SNAPSHOT_FILES:
+        if snap.get(rel) != commit["snapshot"].get(rel):
+            diff.append(f"changed {rel}")
+    return diff
+
+
+def recover(root: str | Path) -> list[str]:
+    """Roll a dataset interrupted while saving back to its last commit.
+
+    Deletes the data, episode-metadata and video files that the commit does not list, restores
+    ``info.json``, ``stats.json`` and ``tasks.parquet``, removes lerobot's staged images and
+    temporary folders, and drops conditions of uncommitted episodes.
+
+    Returns:
+        What was rolled back, one line each (empty when nothing was).
+    """
+    root = Path(root)
+    side = _read_sidecar(root)
+    if side is None:
+        return []
+    done = []
+    commit = side["commit"]
+    diff = _uncommitted(root, side)
+    if any(d.startswith("missing file") for d in diff):
+        raise DatasetError(f"{root}: files of committed episodes are missing "
+                           f"({'; '.join(d for d in diff if d.startswith('missing'))}); "
+                           "the dataset cannot be repaired")
+    listed = set(commit["files"])
+    for rel in _tracked_files(root):
+        if rel not in listed:
+            (root / rel).unlink()
+            done.append(f"removed {rel}")
+    for rel in _SNAPSHOT_FILES:
+        want = commit["snapshot"].get(rel)
+        p = root / rel
+        if want is None:
+            if p.exists():
+                p.unlink()
+                done.append(f"removed {rel}")
+        elif not p.exists() or base64.b64encode(p.read_bytes()).decode("ascii") != want:
+            p.write_bytes(base64.b64decode(want))
+            done.append(f"restored {rel}")
+    for d in (root / "images",):
+        if d.exists():
+            shutil.rmtree(d)
+            done.append("removed staged images/")
+    for d in root.glob("tmp*"):
+        if d.is_dir():
+            shutil.rmtree(d)
+            done.append(f"removed {d.name}/")
+    for d in _TRACKED_DIRS:  # empty chunk folders left by removed files
+        base = root / d
+        if base.is_dir():
+            for sub in sorted(base.rglob("*"), reverse=True):
+                if sub.is_dir() and not any(sub.iterdir()):
+                    sub.rmdir()
+    n = int(commit["total_episodes"])
+    conds = side.get("conditions", {})
+    stale = [k for k in conds if int(k) >= n]
+    if stale:
+        for k in stale:
+            del conds[k]
+        _atomic_write(_sidecar_path(root), json.dumps(side, indent=1))
+    return done
+
+
+def read_conditions(root: str | Path) -> dict[int, dict[str, Any]]:
+    """Each saved episode's condition, by episode index (``{}`` for a non-sherlearn dataset)."""
+    root = Path(root)
+    _info(root)
+    side = _read_sidecar(root)
+    if side is None:
+        return {}
+    n = int(side["commit"]["total_episodes"])
+    return {int(k): v for k, v in side.get("conditions", {}).items() if int(k) < n}
+
+
+def check_dataset(root: str | Path) -> dict[str, Any]:
+    """Check that ``root`` holds a complete LeRobot dataset; return its ``info.json``.
+
+    Raises:
+        DatasetError: missing, corrupt, truncated, or interrupted while saving.
+    """
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    if not root.exists():
+        raise DatasetError(f"no dataset at {root}: the folder does not exist")
+    info = _info(root)
+    side = _read_sidecar(root)
+    if side is not None and (diff := _uncommitted(root, side)):
+        n = side["commit"]["total_episodes"]
+        raise DatasetError(
+            f"{root} was interrupted while saving episode {n} ({diff[0]}); roll it back with "
+            f"`sherlearn record --resume --root {root}` or sherlearn.record.recover()")
+    if int(info.get("total_episodes", 0)) == 0:
+        raise DatasetError(f"{root} holds no episodes")
+    rows = 0
+    for rel in _tracked_files(root):
+        if rel.endswith(".parquet") and rel.startswith("data/"):
+            try:
+                rows += pq.read_metadata(root / rel).num_rows
+            except Exception as err:  # noqa: BLE001 - pyarrow raises several types
+                raise DatasetError(f"{root / rel} is corrupt or truncated: {err}") from None
+    if rows != int(info["total_frames"]):
+        raise DatasetError(f"{root}: data files hold {rows} frames, info.json says "
+                           f"{info['total_frames']} (truncated or foreign files)")
+    return info
+
+
+def load_dataset(root: str | Path, repo_id: str | None = None, **kwargs: Any) -> LeRobotDataset:
+    """lerobot's ``LeRobotDataset`` for ``root``, after :func:`check_dataset`.
+
+    Args:
+        repo_id: label only (the data come from ``root``); default: the one recorded.
+        kwargs: passed on to ``LeRobotDataset`` (``delta_timestamps``, ``episodes``, ...).
+    """
+    root = Path(root)
+    check_dataset(root)
+    if repo_id is None:
+        side = _read_sidecar(root)
+        repo_id = (side or {}).get("repo_id", DEFAULT_REPO_ID)
+    _quiet_lerobot()
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    try:
+        return LeRobotDataset(repo_id, root=root, **kwargs)
+    except Exception as err:  # noqa: BLE001 - lerobot/datasets/pyarrow raise many types
+        raise DatasetError(f"cannot load {root}: {type(err).__name__}: {err}") from None
+
+
+def _quiet_lerobot() -> None:
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    # lerobot logs a long traceback when torchcodec cannot load; pyav is used instead.
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    with contextlib.suppress(Exception):
+        import datasets
+
+        datasets.disable_progress_bars()
+
+
+@contextlib.contextmanager
+def _defer_sigint() -> Iterator[None]:
+    """Hold Ctrl-C while lerobot writes an episode; re-raise it afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda sig, frame: caught.append(sig))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _skip_embed_images(enabled: bool) -> Iterator[None]:
+    """Skip lerobot's ``embed_images`` (a no-op without image features) during one save.
+
+    Guarded: only where ``lerobot.datasets.dataset_writer`` still calls a module-level
+    ``embed_images``; otherwise lerobot's own path runs unchanged.
+    """
+    if not enabled:
+        yield
+        return
+    from lerobot.datasets import dataset_writer
+
+    original = getattr(dataset_writer, "embed_images", None)
+    if original is None or getattr(original, "__name__", "") != "embed_images":
+        yield
+        return
+    dataset_writer.embed_images = lambda ds: ds  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        dataset_writer.embed_images = original  # type: ignore[attr-defined]
+
+
+# ---------------------------------------------------------------------------- writer
+class EpisodeWriter:
+    """Writes episodes into a LeRobot v3.0 dataset through ``LeRobotDataset``; crash-safe.
+
+    Build with :meth:`create` (new dataset) or :meth:`resume` (append). Then per episode:
+    :meth:`add_frame` for each frame and :meth:`save_episode` (or :meth:`discard_episode`);
+    :meth:`finalize` at the end (also on errors: it never saves a half episode).
+
+    Args (of create/resume):
+        checkpoint_every: finalize and commit after every N saved episodes (1: every saved
+            episode survives a SIGKILL; larger: faster, a kill loses up to N-1 saved episodes).
+        fast_save: skip lerobot's ``embed_images`` for datasets without images (see module doc).
+    """
+
+    def __init__(self, root: Path, repo_id: str, ds: LeRobotDataset, side: dict[str, Any],
+                 checkpoint_every: int, fast_save: bool) -> None:
+        if checkpoint_every < 1:
+            raise DatasetError("checkpoint_every must be >= 1")
+        self.root = root
+        self.repo_id = repo_id
+        self._ds: LeRobotDataset | None = ds
+        self._side = side
+        self._checkpoint_every = checkpoint_every
+        self._pending: dict[int, dict[str, Any]] = {}  # saved, not yet committed
+        self._frames = 0  # frames in the current (unsaved) episode
+        self._finalized = False
+        feats = ds.meta.features
+        self._fast = fast_save and not any(
+            ft["dtype"] in ("image", "video") for ft in feats.values())
+        self.features = {k: v for k, v in feats.items() if k not in _LEROBOT_DEFAULT_KEYS}
+        self.fps = int(ds.meta.fps)
+        self.recovered: list[str] = []
+
+    # -------------------------------------------------------------- constructors
+    @classmethod
+    def create(cls, root: str | Path, repo_id: str = DEFAULT_REPO_ID, fps: int = 100,
+               robot_type: str = DEFAULT_ROBOT_TYPE, use_video: bool = False, *,
+               features: dict[str, dict[str, Any]] | None = None,
+               video_size: tuple[int, int] = (480, 480), checkpoint_every: int = 1,
+               fast_save: bool = True) -> EpisodeWriter:
+        """A new, empty dataset at ``root`` (which must not exist, or be an empty folder)."""
+        root = Path(root)
+        if root.exists() and (not root.is_dir() or any(root.iterdir())):
+            raise DatasetError(f"{root} already exists; pass --resume to append to it, or "
+                               "choose another --root")
+        if root.exists():
+            root.rmdir()
+        if fps < 1:
+            raise DatasetError(f"fps must be a positive integer, got {fps}")
+        _quiet_lerobot()
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        feats = features if features is not None else dataset_features(use_video, video_size)
+        ds = LeRobotDataset.create(repo_id=repo_id, fps=fps, root=root, features=feats,
+                                   robot_type=robot_type, use_videos=use_video)
+        side: dict[str, Any] = {"format": SIDECAR_FORMAT, "repo_id": repo_id,
+                                "conditions": {}, "commit": {}}
+        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save)
+        writer._commit()
+        return writer
+
+    @classmethod
+    def resume(cls, root: str | Path, repo_id: str = DEFAULT_REPO_ID, fps: int = 100,
+               robot_type: str = DEFAULT_ROBOT_TYPE,
+               features: dict[str, dict[str, Any]] | None = None, *,
+               checkpoint_every: int = 1, fast_save: bool = True) -> EpisodeWriter:
+        """Append to the dataset at ``root``, after checking fps, features and robot type.
+
+        A dataset interrupted while saving is first rolled back to its last commit
+        (:func:`recover`; what was rolled back is in :attr:`recovered`).
+        """
+        root = Path(root)
+        if not root.exists():
+            raise DatasetError(f"cannot resume: no dataset at {root}")
+        info = _info(root)
+        want = features if features is not None else dataset_features()
+        problems = []
+        if int(info["fps"]) != int(fps):
+            problems.append(f"fps: dataset {info['fps']}, asked {fps}")
+        if info.get("robot_type") != robot_type:
+            problems.append(f"robot type: dataset {info.get('robot_type')!r}, asked "
+                            f"{robot_type!r}")
+        if diff := feature_mismatch(info["features"], want):
+            problems.append("features: " + "; ".join(diff))
+        if problems:
+            raise DatasetError(f"cannot resume {root}: " + "; ".join(problems))
+        recovered = recover(root)
+        side = _read_sidecar(root)
+        if side is None:  # a plain LeRobot dataset: adopt it
+            side = {"format": SIDECAR_FORMAT, "repo_id": repo_id, "conditions": {},
+                    "commit": {}}
+        _quiet_lerobot()
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        try:
+            ds = LeRobotDataset.resume(repo_id, root=root)
+        except Exception as err:  # noqa: BLE001
+            raise DatasetError(f"cannot resume {root}: {type(err).__name__}: {err}") from None
+        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save)
+        writer.recovered = recovered
+        if not side["commit"]:
+            writer._commit()
+        return writer
+
+    # -------------------------------------------------------------- per episode
+    @property
+    def num_episodes(self) -> int:
+        """Episodes saved so far (committed or not), i.e. the index of the next one."""
+        return int(self._side["commit"]["total_episodes"]) + len(self._pending)
+
+    @property
+    def frames_in_episode(self) -> int:
+        return self._frames
+
+    def _open(self) -> LeRobotDataset:
+        if self._finalized:
+            raise DatasetError("this EpisodeWriter was finalized; resume to write more")
+        if self._ds is None:
+            from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+            self._ds = LeRobotDataset.resume(self.repo_id, root=self.root)
+        return self._ds
+
+    def add_frame(self, frame: Mapping[str, np.ndarray], task: str) -> None:
+        """Append one frame (every feature key, float32; images HWC uint8) to the episode."""
+        ds = self._open()
+        try:
+            ds.add_frame({**frame, "task": task})
+        except (ValueError, KeyError, TypeError) as err:
+            raise DatasetError(f"frame {self._frames} does not fit the dataset: {err}") from None
+        self._frames += 1
+
+    def save_episode(self, condition: Mapping[str, Any]) -> int:
+        """Save the current episode with its condition; returns its episode index."""
+        if self._frames == 0:
+            raise DatasetError("cannot save an empty episode (no frames were added)")
+        ds = self._open()
+        index = self.num_episodes
+        cond = json.loads(json.dumps(dict(condition), default=_json_default))
+        with _defer_sigint():
+            with _skip_embed_images(self._fast):
+                ds.save_episode()
+            self._frames = 0
+            self._pending[index] = cond
+            if len(self._pending) >= self._checkpoint_every:
+                self._checkpoint()
+        return index
+
+    def discard_episode(self) -> int:
+        """Drop the frames of the current episode; returns how many were dropped."""
+        n = self._frames
+        if self._ds is not None and n:
+            self._ds.clear_episode_buffer()
+        self._frames = 0
+        return n
+
+    def finalize(self) -> None:
+        """Discard any unsaved frames, commit saved episodes and close lerobot's writers."""
+        if self._finalized:
+            return
+        with _defer_sigint():
+            self.discard_episode()
+            self._checkpoint()
+        self._finalized = True
+
+    # -------------------------------------------------------------- commit
+    def _checkpoint(self) -> None:
+        if self._ds is not None:
+            self._ds.finalize()
+            self._ds = None
+        if self._pending:
+            self._side["conditions"].update({str(k): v for k, v in self._pending.items()})
+            self._pending = {}
+            self._commit()
+
+    def _commit(self) -> None:
+        info = _info(self.root)
+        self._side["commit"] = {
+            "total_episodes": int(info["total_episodes"]),
+            "total_frames": int(info["total_frames"]),
+            "files": _tracked_files(self.root),
+            "snapshot": _snapshot(self.root),
+        }
+        _atomic_write(_sidecar_path(self.root), json.dumps(self._side, indent=1))
+
+    def __enter__(self) -> EpisodeWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.finalize()
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    return str(obj)

@@ -1,0 +1,381 @@
+"""The full-rate MCAP log of a recording session (every control tick, whatever the dataset fps).
+
+JSON messages with ``jsonschema`` schemas, zstd chunks, full indexes: what Foxglove and the mcap
+CLI read. Topics (times in the log are a session clock: ticks laid end to end, ns):
+
+=====================  =======================================================================
+``/session``           once, first: control rate, dataset fps, repo id, robot type, features
+``/episode``           attempt events: ``start`` (task, condition), ``saved`` (episode index),
+                       ``discarded`` (reason: re-record, interrupted, ...)
+``/observation``       every tick: each ``observation.*`` feature as {element name: value} (SI)
+``/action``            every tick: the nominal twist, {right_vx: ..., left_wz: ...} [m/s, rad/s]
+``/safety``            every tick: each ``safety.*`` feature as {element name: value}
+``/right/sclera_force`` every tick: fx_mN, fy_mN, norm_mN (for plots)
+``/left/sclera_force``  same, left tool
+``/joint_state``       every tick: name[10], position[10], velocity[10] (measured),
+                       applied_velocity[10] (what the safety layer sent)
+=====================  =======================================================================
+
+Every tick message has ``attempt`` (session-unique attempt number), ``tick`` (control tick in the
+attempt) and ``time_s`` (episode time). ``/observation``, ``/action`` and ``/safety`` hold every
+dataset feature except images, losslessly (float32 values written as JSON numbers, non-finite as
+``null``), so :mod:`sherlearn.record.convert` rebuilds the dataset from the log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.errors import DatasetError
+from sherlearn.features import (
+    ACTION_FEATURE,
+    FEATURE_BY_KEY,
+    JOINTS,
+    OBSERVATION_FEATURES,
+    SAFETY_FEATURES,
+    Feature,
+)
+
+LOG_FORMAT = "sherlearn.session/1"
+_NUM = {"type": ["number", "null"]}
+_TICK_FIELDS = {
+    "attempt": {"type": "integer", "description": "attempt number in the session"},
+    "tick": {"type": "integer", "description": "control tick in the attempt"},
+    "time_s": {"type": "number", "description": "episode time [s]"},
+}
+JOINT_NAMES = [f"{arm}_{j}" for arm in ("right", "left") for j in JOINTS]
+
+
+def _vector_schema(feat: Feature) -> dict[str, Any]:
+    return {"type": "object", "description": f"{feat.doc} [{feat.unit}]",
+            "properties": {n: _NUM for n in feat.names}, "required": list(feat.names)}
+
+
+def _group_schema(title: str, feats: tuple[Feature, ...], prefix: str) -> dict[str, Any]:
+    props: dict[str, Any] = dict(_TICK_FIELDS)
+    for f in feats:
+        props[f.key.removeprefix(prefix)] = _vector_schema(f)
+    return {"title": title, "type": "object", "properties": props,
+            "required": list(props)}
+
+
+def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
+    """topic -> (schema name, JSON schema)."""
+    arm_force = {"title": "sherlearn.ScleraForce", "type": "object", "properties": {
+        **_TICK_FIELDS,
+        "fx_mN": {"type": ["number", "null"], "description": "F_x in the tool frame [mN]"},
+        "fy_mN": {"type": ["number", "null"], "description": "F_y in the tool frame [mN]"},
+        "norm_mN": {"type": ["number", "null"], "description": "|F_s| [mN]"}}}
+    vec10 = {"type": "array", "items": _NUM, "minItems": 10, "maxItems": 10}
+    joint = {"title": "sherlearn.JointState", "type": "object", "properties": {
+        **_TICK_FIELDS, "name": {"type": "array", "items": {"type": "string"}},
+        "position": {**vec10, "description": "[m, m, m, rad, rad] per arm"},
+        "velocity": {**vec10, "description": "measured [m/s, rad/s]"},
+        "applied_velocity": {**vec10, "description": "sent by the safety layer [m/s, rad/s]"}}}
+    action = {"title": "sherlearn.Action", "type": "object", "description": ACTION_FEATURE.doc,
+              "properties": {**_TICK_FIELDS, **{n: _NUM for n in ACTION_FEATURE.names}}}
+    episode = {"title": "sherlearn.EpisodeEvent", "type": "object", "properties": {
+        "attempt": {"type": "integer"},
+        "event": {"type": "string", "enum": ["start", "saved", "discarded"]},
+        "episode_index": {"type": ["integer", "null"]},
+        "task": {"type": "string"}, "condition": {"type": "object"},
+        "ticks": {"type": "integer"}, "reason": {"type": "string"}},
+        "required": ["attempt", "event"]}
+    session = {"title": "sherlearn.Session", "type": "object", "properties": {
+        "format": {"type": "string"}, "control_rate_hz": {"type": "number"},
+        "dataset_fps": {"type": "integer"}, "repo_id": {"type": "string"},
+        "robot_type": {"type": "string"}, "features": {"type": "object"},
+        "started_unix_s": {"type": "number"}}, "required": ["format", "control_rate_hz"]}
+    return {
+        "/session": ("sherlearn.Session", session),
+        "/episode": ("sherlearn.EpisodeEvent", episode),
+        "/observation": ("sherlearn.Observation",
+                         _group_schema("sherlearn.Observation", OBSERVATION_FEATURES,
+                                       "observation.")),
+        "/action": ("sherlearn.Action", action),
+        "/safety": ("sherlearn.Safety",
+                    _group_schema("sherlearn.Safety", SAFETY_FEATURES, "safety.")),
+        "/right/sclera_force": ("sherlearn.ScleraForce", arm_force),
+        "/left/sclera_force": ("sherlearn.ScleraForce", arm_force),
+        "/joint_state": ("sherlearn.JointState", joint),
+    }
+
+
+def _named(feat: Feature, arr: NDArray[np.float32]) -> dict[str, float | None]:
+    vals = arr.tolist()
+    if not all(math.isfinite(v) for v in vals):
+        vals = [v if math.isfinite(v) else None for v in vals]
+    return dict(zip(feat.names, vals, strict=True))
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+class SessionLog:
+    """Writes one session's MCAP log. Use as a context manager, or call :meth:`close`.
+
+    Args:
+        path: the ``.mcap`` file (its folder is created).
+        control_dt_s: control period [s] (the log's tick spacing).
+        session: what ``/session`` carries (dataset fps, repo id, robot type, ...).
+    """
+
+    def __init__(self, path: str | Path, control_dt_s: float,
+                 session: Mapping[str, Any] | None = None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._fh, compression=CompressionType.ZSTD,
+                              chunk_size=256 * 1024)
+        self._writer.start(profile="", library="sherlearn")
+        self._channels: dict[str, int] = {}
+        schema_ids: dict[str, int] = {}
+        for topic, (name, schema) in schemas().items():
+            if name not in schema_ids:
+                schema_ids[name] = self._writer.register_schema(
+                    name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_ids[name])
+        self.dt_ns = int(round(control_dt_s * 1e9))
+        self._t0_ns = time.time_ns()
+        self._clock_ns = self._t0_ns  # session clock
+        self._attempt = -1
+        self._attempt_t0 = self._t0_ns
+        self._ticks = 0
+        self._closed = False
+        meta = {"format": LOG_FORMAT, "control_rate_hz": 1.0 / control_dt_s,
+                "started_unix_s": self._t0_ns / 1e9, **(session or {})}
+        self._send("/session", meta, self._clock_ns)
+        self._writer.add_metadata("sherlearn.session", {
+            k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()})
+
+    def _send(self, topic: str, msg: Mapping[str, Any], t_ns: int) -> None:
+        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        self._writer.add_message(self._channels[topic], log_time=t_ns, data=data,
+                                 publish_time=t_ns)
+
+    @property
+    def attempt(self) -> int:
+        return self._attempt
+
+    def start_attempt(self, task: str, condition: Mapping[str, Any]) -> int:
+        """A new attempt at an episode begins; returns its attempt number."""
+        self._attempt += 1
+        self._ticks = 0
+        self._clock_ns += 1
+        self._attempt_t0 = self._clock_ns
+        self._send("/episode", {"attempt": self._attempt, "event": "start", "task": task,
+                                "condition": json.loads(json.dumps(condition, default=str))},
+                   self._clock_ns)
+        return self._attempt
+
+    def log_tick(self, frame: Mapping[str, NDArray[np.float32]], tick: int,
+                 time_s: float) -> None:
+        """One control tick: observation, nominal action, safety decision."""
+        t_ns = self._attempt_t0 + (tick + 1) * self.dt_ns
+        self._clock_ns = max(self._clock_ns, t_ns)
+        self._ticks = tick + 1
+        head = {"attempt": self._attempt, "tick": tick, "time_s": float(time_s)}
+        obs = dict(head)
+        for f in OBSERVATION_FEATURES:
+            obs[f.key.removeprefix("observation.")] = _named(f, frame[f.key])
+        self._send("/observation", obs, t_ns)
+        self._send("/action", {**head, **_named(ACTION_FEATURE, frame["action"])}, t_ns)
+        saf = dict(head)
+        for f in SAFETY_FEATURES:
+            saf[f.key.removeprefix("safety.")] = _named(f, frame[f.key])
+        self._send("/safety", saf, t_ns)
+        fs = frame["observation.sclera_force"].astype(float) * 1e3
+        for i, arm in enumerate(("right", "left")):
+            fx, fy = float(fs[2 * i]), float(fs[2 * i + 1])
+            self._send(f"/{arm}/sclera_force", {
+                **head, "fx_mN": _finite(fx), "fy_mN": _finite(fy),
+                "norm_mN": _finite(math.hypot(fx, fy))}, t_ns)
+        state = frame["observation.state"]
+        self._send("/joint_state", {
+            **head, "name": JOINT_NAMES,
+            "position": [_finite(v) for v in state[:10].tolist()],
+            "velocity": [_finite(v) for v in frame["observation.joint_velocity"].tolist()],
+            "applied_velocity": [_finite(v) for v in
+                                 frame["safety.applied_joint_velocity"].tolist()]}, t_ns)
+
+    def end_attempt(self, saved_as: int | None, reason: str = "") -> None:
+        """The attempt ends: saved as dataset episode ``saved_as``, or discarded (None)."""
+        self._clock_ns += 1
+        event = "saved" if saved_as is not None else "discarded"
+        self._send("/episode", {"attempt": self._attempt, "event": event,
+                                "episode_index": saved_as, "ticks": self._ticks,
+                                "reason": reason}, self._clock_ns)
+        self._clock_ns += self.dt_ns
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._fh.close()
+
+    def __enter__(self) -> SessionLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------------- reading
+@dataclass
+class Attempt:
+    """One attempt read back from a log; ``frames`` are dataset rows (float32, every tick)."""
+
+    attempt: int
+    task: str
+    condition: dict[str, Any]
+    status: str = "open"  # open | saved | discarded
+    episode_index: int | None = None
+    reason: str = ""
+    frames: list[dict[str, NDArray[np.float32]]] = field(default_factory=list)
+
+
+@dataclass
+class SessionInfo:
+    meta: dict[str, Any]
+    truncated: bool = False
+
+
+def _vec(feat: Feature, named: Mapping[str, Any]) -> NDArray[np.float32]:
+    return np.array([np.nan if (v := named.get(n)) is None else v for n in feat.names],
+                    dtype=np.float32)
+
+
+def _frame(obs: Mapping[str, Any], act: Mapping[str, Any],
+           saf: Mapping[str, Any]) -> dict[str, NDArray[np.float32]]:
+    frame = {}
+    for f in OBSERVATION_FEATURES:
+        frame[f.key] = _vec(f, obs[f.key.removeprefix("observation.")])
+    frame["action"] = _vec(ACTION_FEATURE, act)
+    for f in SAFETY_FEATURES:
+        frame[f.key] = _vec(f, saf[f.key.removeprefix("safety.")])
+    return frame
+
+
+def read_session(path: str | Path, salvage: bool = False
+                 ) -> tuple[SessionInfo, Iterator[Attempt]]:
+    """Read a session log: its ``/session`` record, then its attempts one at a time.
+
+    Args:
+        salvage: read a truncated log (a session that was killed) up to its last complete
+            record, instead of refusing it.
+
+    Raises:
+        DatasetError: not an MCAP file, corrupt, truncated (without ``salvage``), or not a
+            sherlearn session log.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader, SeekingReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"no MCAP log at {path}")
+    fh = open(path, "rb")  # noqa: SIM115 - closed by the generator
+    try:
+        if not salvage:
+            reader = SeekingReader(fh)
+            summary = reader.get_summary()
+            if summary is None:
+                raise DatasetError(f"{path} is truncated (no summary/footer: the session did "
+                                   "not end cleanly); pass --salvage to convert what it holds")
+            source = reader.iter_messages(log_time_order=False)
+        else:
+            source = NonSeekingReader(fh).iter_messages(log_time_order=False)
+        first = next(iter(source), None)
+    except DatasetError:
+        fh.close()
+        raise
+    except (McapError, ValueError, OSError, EOFError, StopIteration, Exception) as err:  # noqa: BLE001
+        fh.close()
+        raise DatasetError(f"{path} is not a readable MCAP file ({type(err).__name__}: "
+                           f"{err})") from None
+    if first is None or first[1].topic != "/session":
+        fh.close()
+        raise DatasetError(f"{path} is not a sherlearn session log (no /session record first)")
+    meta = json.loads(first[2].data)
+    if meta.get("format") != LOG_FORMAT:
+        fh.close()
+        raise DatasetError(f"{path}: unknown log format {meta.get('format')!r}, expected "
+                           f"{LOG_FORMAT!r}")
+    info = SessionInfo(meta=meta)
+    return info, _attempts(path, fh, source, info, salvage)
+
+
+def _attempts(path: Path, fh: BinaryIO, source: Iterator[Any], info: SessionInfo,
+              salvage: bool) -> Iterator[Attempt]:
+    from mcap.exceptions import McapError
+
+    cur: Attempt | None = None
+    parts: dict[str, Any] = {}
+    try:
+        try:
+            for _schema, channel, message in source:
+                topic = channel.topic
+                if topic not in ("/episode", "/observation", "/action", "/safety"):
+                    continue
+                msg = json.loads(message.data)
+                if topic == "/episode":
+                    if msg["event"] == "start":
+                        cur = Attempt(msg["attempt"], msg.get("task", ""),
+                                      msg.get("condition", {}))
+                        parts = {}
+                    elif cur is not None and msg["attempt"] == cur.attempt:
+                        cur.status = msg["event"]
+                        cur.episode_index = msg.get("episode_index")
+                        cur.reason = msg.get("reason", "")
+                        yield cur
+                        cur = None
+                    continue
+                if cur is None or msg["attempt"] != cur.attempt:
+                    continue
+                tick = msg["tick"]
+                slot = parts.setdefault(tick, {})
+                slot[topic] = msg
+                if len(slot) == 3:
+                    del parts[tick]
+                    cur.frames.append(_frame(slot["/observation"], slot["/action"],
+                                             slot["/safety"]))
+        except (McapError, EOFError, ValueError, KeyError) as err:
+            if not salvage:
+                raise DatasetError(f"{path} is corrupt ({type(err).__name__}: {err})") from None
+            info.truncated = True
+        except Exception as err:  # noqa: BLE001 - zstd/struct errors in a damaged chunk
+            if not salvage:
+                raise DatasetError(f"{path} is corrupt ({type(err).__name__}: {err})") from None
+            info.truncated = True
+        if cur is not None:  # the log ended inside an attempt
+            cur.status = "open"
+            cur.reason = "log ended (session killed)"
+            yield cur
+    finally:
+        fh.close()
+
+
+def feature_names_match(meta: Mapping[str, Any]) -> list[str]:
+    """Differences between the log's declared features and this build's (empty: same)."""
+    from sherlearn.record.dataset import feature_mismatch
+
+    feats = meta.get("features")
+    if not isinstance(feats, Mapping):
+        return ["the log declares no features"]
+    want = {k: v.lerobot() for k, v in FEATURE_BY_KEY.items()}
+    have = {k: v for k, v in feats.items() if v.get("dtype") != "video"}
+    return feature_mismatch(have, want)

@@ -1,0 +1,372 @@
+"""The real SHER pair over ROS 1: the :class:`~sherlearn.robot.RobotBackend` of ``--robot ros``.
+
+One control tick, on absolute deadlines of ``control_dt_s`` (100 Hz)::
+
+    subscribers (rospy threads): joints, FrameEE, sclera force, tip force per arm -> latest + stamp
+    observe():  sleep to the next deadline -> PairObservation (stamps on this process's clock)
+    SafetyLayer.tick (in ControlLoop, per arm, no registration between the robots)
+    apply(SafeCommand): verify -> per arm V^b = J_SB(q) q_dot (the safety layer's joint
+                        velocities as a body twist, Eq. 3) -> command axes -> Vector3 x 2 -> publish
+    Watchdog thread (10 ms): stale readings / silent master -> zero velocity, latched fault
+
+What is sent: the body twist of the joint velocities the safety layer applied, exactly
+``PairReport[arm].applied_twist``: the JHU robots take tip velocities and run their own
+resolved-rate loop and joint servo. Because J_SB is 6x5 with full column rank, the robot side
+recovers the same joint velocities (q_dot = J^+ V, what the stand-in does). Linear part in mm/s,
+angular in rad/s, by default in {B} (``ArmTopics.command_frame``).
+
+Stop bound: with readings older than ``stale_after_s`` (100 ms) the watchdog publishes zero on
+both arms within one more watchdog period; the safety layer has already zeroed an arm whose
+force reading is 50 ms old. A silent master stops the pair after ``master_timeout_s`` (0.5 s).
+After a trip ``observe`` and ``apply`` raise :class:`~sherlearn.errors.RobotConnectionError`
+and nothing but zero is ever published again, until :meth:`RosPair.reconnect` sees fresh
+readings. Shutdown (:meth:`close`, atexit, SIGTERM) publishes zero too.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from sherlearn.env.sim import ArmReading
+from sherlearn.errors import RobotConnectionError, SafetyBypassError
+from sherlearn.kinematics import SherKinematics
+from sherlearn.params import ARMS, ROBOTS
+from sherlearn.robot import PairObservation
+from sherlearn.ros import msgs
+from sherlearn.ros.config import ArmTopics, RosPairConfig
+from sherlearn.ros.node import ensure_node, master_pid
+from sherlearn.ros.watchdog import Watchdog
+from sherlearn.safety import SafeCommand, verify
+
+REQUIRED = ("joints", "sclera_force")
+
+
+class RosPair:
+    """The SHER pair over ROS 1 topics (see the module docstring).
+
+    Args:
+        config: topics, rates and bounds; keyword arguments override its fields.
+
+    Raises:
+        RobotConnectionError: no master within ``connect_timeout_s``, or no readings on a
+            required topic within it (the message names the topics).
+    """
+
+    def __init__(self, config: RosPairConfig | None = None, **overrides: Any) -> None:
+        cfg = config or RosPairConfig()
+        if overrides:
+            cfg = replace(cfg, **overrides)
+        self.config = cfg
+        self.control_dt_s = cfg.control_dt_s
+        self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
+        self._t0 = time.monotonic()
+        self._latest: dict[str, dict[str, tuple[Any, ...]]] = {a: {} for a in ARMS}
+        self._task: dict[str, Any] | None = None
+        self._task_time = -math.inf
+        self._obs: PairObservation | None = None
+        self._next_s: float | None = None
+        self._closed = False
+        self._pub_times: deque[float] = deque(maxlen=200_000)
+        self._latency: deque[float] = deque(maxlen=200_000)
+        self.late_ticks = 0
+        self.commands_sent = 0
+        rospy = ensure_node(cfg.node_name, cfg.master_uri, cfg.connect_timeout_s)
+        self._rospy = rospy
+        self._pubs: dict[str, Any] = {}
+        self._subs: list[Any] = []
+        self.watchdog = Watchdog(
+            [f"{a}/{c}" for a in ARMS for c in REQUIRED], cfg.stale_after_s,
+            cfg.command_timeout_s, cfg.master_timeout_s, self._publish_zero,
+            master_probe=lambda: master_pid(cfg.master_uri, 0.25), clock=self._now)
+        for arm in ARMS:
+            self._connect_arm(arm, cfg.topics[arm])
+        if cfg.task_topic:
+            self._subs.append(rospy.Subscriber(cfg.task_topic, msgs.msg_class("std_msgs/String"),
+                                               self._on_task, queue_size=1, tcp_nodelay=True))
+        self._reset_pub = (rospy.Publisher(cfg.reset_topic, msgs.msg_class("std_msgs/String"),
+                                           queue_size=1, latch=True) if cfg.reset_topic else None)
+        self.watchdog.start()
+        atexit.register(self.close)
+        self._install_sigterm()
+        try:
+            self.wait_ready(cfg.connect_timeout_s)
+        except RobotConnectionError:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ plumbing
+    def _now(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _connect_arm(self, arm: str, t: ArmTopics) -> None:
+        rospy = self._rospy
+        sub = []
+        if t.pose:
+            sub.append((t.pose, t.pose_type, self._on_pose))
+        sub.append((t.joints, "sensor_msgs/JointState", self._on_joints))
+        sub.append((t.sclera_force, t.force_type, self._on_sclera))
+        if t.tip_force:
+            sub.append((t.tip_force, t.force_type, self._on_tip))
+        for topic, type_name, cb in sub:
+            self._subs.append(rospy.Subscriber(topic, msgs.msg_class(type_name), cb,
+                                               callback_args=arm, queue_size=1,
+                                               tcp_nodelay=True))
+        for topic, type_name in msgs.command_types(t).items():
+            self._pubs[topic] = rospy.Publisher(topic, msgs.msg_class(type_name), queue_size=10,
+                                                tcp_nodelay=True)
+
+    def _install_sigterm(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+            # SystemExit unwinds the loop, so close() publishes zero; the watchdog's command
+            # timeout zeroes the robots even if the unwinding stalls.
+            signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+
+    # rospy callbacks: store immutable tuples, stamped on this process's clock
+    def _on_pose(self, msg: Any, arm: str) -> None:
+        self._latest[arm]["pose"] = (self._now(), msgs.read_pose(msg, self.config.topics[arm]))
+
+    def _on_joints(self, msg: Any, arm: str) -> None:
+        q, qd = msgs.read_joints(msg, self.config.topics[arm])
+        t = self._now()
+        self._latest[arm]["joints"] = (t, q, qd)
+        self.watchdog.feed(f"{arm}/joints", t)
+
+    def _on_sclera(self, msg: Any, arm: str) -> None:
+        topics = self.config.topics[arm]
+        f, depth = msgs.split_sclera(msgs.read_force(msg, topics), topics)
+        t = self._now()
+        self._latest[arm]["sclera_force"] = (t, f, depth)
+        self.watchdog.feed(f"{arm}/sclera_force", t)
+
+    def _on_tip(self, msg: Any, arm: str) -> None:
+        topics = self.config.topics[arm]
+        self._latest[arm]["tip_force"] = (self._now(),
+                                          msgs.split_tip(msgs.read_force(msg, topics), topics))
+
+    def _on_task(self, msg: Any) -> None:
+        try:
+            self._task = json.loads(msg.data)
+            self._task_time = self._now()
+        except ValueError:
+            pass
+
+    def _publish(self, twists: dict[str, np.ndarray]) -> None:
+        for arm, tw in twists.items():
+            topics = self.config.topics[arm]
+            for topic, m in msgs.make_command(tw, topics):
+                self._pubs[topic].publish(m)
+
+    def _publish_zero(self) -> None:
+        """Zero velocity on every arm; never raises (called by the watchdog and on errors)."""
+        try:
+            self._publish({arm: np.zeros(6) for arm in ARMS})
+        except Exception:  # noqa: BLE001 - a dead node cannot publish; nothing more to do
+            pass
+
+    # ------------------------------------------------------------------ readiness
+    def missing(self, since_s: float = -math.inf) -> list[str]:
+        """Required topics with no reading newer than ``since_s``."""
+        out = []
+        for arm in ARMS:
+            t = self.config.topics[arm]
+            for ch, topic in (("joints", t.joints), ("sclera_force", t.sclera_force)):
+                got = self._latest[arm].get(ch)
+                if got is None or got[0] <= since_s:
+                    out.append(topic)
+        return out
+
+    def wait_ready(self, timeout_s: float, since_s: float = -math.inf) -> None:
+        """Wait for a reading on every required topic; RobotConnectionError naming the silent
+        ones after ``timeout_s``."""
+        deadline = self._now() + timeout_s
+        while self.missing(since_s):
+            if self._now() > deadline or self._rospy.is_shutdown():
+                raise RobotConnectionError(
+                    f"no readings within {timeout_s:.1f} s on {', '.join(self.missing(since_s))} "
+                    f"(master {self.config.master_uri}); is the robot node (or `sherlearn "
+                    "standin`) running, and do the topic names match?")
+            time.sleep(0.005)
+        self.watchdog.arm()
+
+    def reconnect(self, timeout_s: float | None = None) -> None:
+        """After a watchdog trip: wait for fresh readings and a live master, then clear it."""
+        timeout_s = self.config.connect_timeout_s if timeout_s is None else timeout_s
+        self.watchdog.disarm()
+        master_pid(self.config.master_uri, min(1.0, timeout_s))
+        self.wait_ready(timeout_s, since_s=self._now())
+        self.watchdog.clear()
+        self._next_s = None
+
+    def reset_episode(self, seed: int | None = None, episode: int | None = None) -> None:
+        """Between episodes: reconnect after a trip, tell the stand-in (if any) to reset its
+        trial and wait for its acknowledgement on the task topic."""
+        self._publish_zero()
+        if self.watchdog.fault is not None:
+            self.reconnect()
+        if self._reset_pub is not None and self.config.task_topic:
+            episode = int(time.time_ns() // 1000) if episode is None else episode
+            self._reset_pub.publish(msgs.msg_class("std_msgs/String")(
+                json.dumps({"episode": episode, "seed": seed})))
+            deadline = self._now() + self.config.connect_timeout_s
+            while (self._task or {}).get("episode") != episode:
+                if self._now() > deadline:
+                    raise RobotConnectionError(
+                        f"the stand-in did not acknowledge the reset on {self.config.task_topic}"
+                        f" within {self.config.connect_timeout_s:.1f} s")
+                time.sleep(0.002)
+            self.wait_ready(self.config.connect_timeout_s, since_s=self._task_time)
+        self._next_s = None
+
+    @property
+    def task(self) -> dict[str, Any] | None:
+        """The latest task message (stand-in only): target, progress, success, truth."""
+        return self._task
+
+    # ------------------------------------------------------------------ RobotBackend
+    def _raise_if_faulted(self) -> None:
+        if self.watchdog.fault is not None:
+            raise RobotConnectionError(f"{self.watchdog.fault}; zero velocity was published")
+        if self._rospy.is_shutdown():
+            self._publish_zero()
+            raise RobotConnectionError("the ROS node shut down; zero velocity was published")
+
+    def _pace(self) -> None:
+        """Sleep to the next absolute deadline; never burst to catch up."""
+        now = self._now()
+        if self._next_s is None:
+            self._next_s = now
+            return
+        self._next_s += self.control_dt_s
+        delay = self._next_s - now
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -self.control_dt_s:
+            self.late_ticks += 1
+            self._next_s = now
+
+    def observe(self) -> PairObservation:
+        self._raise_if_faulted()
+        self._pace()
+        now = self._now()
+        arms = {arm: self._reading(arm) for arm in ARMS}
+        self._obs = PairObservation(now, arms)
+        return self._obs
+
+    def _reading(self, arm: str) -> ArmReading:
+        latest = self._latest[arm]
+        nan5, nan3 = np.full(5, math.nan), np.full(3, math.nan)
+        _, q, qd = latest.get("joints", (0.0, nan5, nan5))
+        ft, f, depth = latest.get("sclera_force", (-math.inf, np.full(2, math.nan), math.nan))
+        if "pose" in latest:
+            pose = latest["pose"][1]
+        elif np.all(np.isfinite(q)):
+            pose = self.kin[arm].forward(q)  # no pose topic: forward kinematics, Eq. (1)
+        else:
+            pose = np.full((4, 4), math.nan)
+        tip = latest.get("tip_force", (0.0, nan3))[1]
+        return ArmReading(q, qd, pose, f, tip, depth, ft)
+
+    def apply(self, command: SafeCommand) -> None:
+        """Publish the safety layer's command as body twists (see the module docstring)."""
+        try:
+            cmd = verify(command)
+        except SafetyBypassError:
+            self._publish_zero()
+            raise
+        obs = self._obs
+        if obs is None:
+            self._publish_zero()
+            raise RobotConnectionError("apply() before observe(): no joint state to map the "
+                                       "joint velocities with")
+        twists = {}
+        for arm in ARMS:
+            qd = np.asarray(cmd.joint_velocity[arm], dtype=float)
+            reading = obs.arms[arm]
+            tw = np.zeros(6)
+            if qd.shape == (5,) and np.all(np.isfinite(qd)) and np.all(np.isfinite(reading.q)):
+                tw = self.kin[arm].body_jacobian(reading.q) @ qd  # V^b = J_SB q_dot, Eq. (3)
+                rot = reading.tip_pose[:3, :3]
+                if np.all(np.isfinite(rot)):
+                    tw = msgs.body_to_command(tw, rot, self.config.topics[arm])
+                elif self.config.topics[arm].command_frame != "body":
+                    tw = np.zeros(6)
+            twists[arm] = tw
+        with self.watchdog._lock:  # a trip can't slip between the check and the publish
+            if self.watchdog.fault is not None:
+                pass
+            else:
+                try:
+                    self._publish(twists)
+                except Exception as err:
+                    self._publish_zero()
+                    raise RobotConnectionError(f"publishing the command failed: {err}") from err
+                now = self._now()
+                self.commands_sent += 1
+                self._pub_times.append(now)
+                self._latency.append(now - obs.time_s)
+                self.watchdog.commanded(now, any(np.any(t != 0) for t in twists.values()))
+        self._raise_if_faulted()
+
+    def stop(self) -> None:
+        """Publish zero velocity now (errors, pauses)."""
+        self._publish_zero()
+
+    def close(self) -> None:
+        """Zero velocity (a few times, for late subscribers), stop the watchdog, unregister."""
+        if self._closed:
+            return
+        self._closed = True
+        self.watchdog.disarm()
+        for _ in range(3):
+            self._publish_zero()
+            time.sleep(0.01)
+        self.watchdog.stop()
+        for s in self._subs:
+            s.unregister()
+        for p in [*self._pubs.values(), self._reset_pub]:
+            if p is not None:
+                p.unregister()
+        atexit.unregister(self.close)
+        if self.commands_sent:
+            print(f"sherlearn ros: {self.summary()}", file=sys.stderr)
+
+    # ------------------------------------------------------------------ figures
+    def stats(self) -> dict[str, float]:
+        """Achieved command rate and latency (within episodes: gaps > 5 periods are skipped).
+
+        ``latency_*``: from the observation a command was computed from to its publish.
+        """
+        t = np.asarray(self._pub_times)
+        d = np.diff(t) if t.size > 1 else np.zeros(0)
+        d = d[d < 5 * self.control_dt_s]
+        lat = np.asarray(self._latency)
+        pct = (lambda a, p: float(np.percentile(a, p)) if a.size else math.nan)
+        return {
+            "commands": float(self.commands_sent),
+            "rate_hz": float(1.0 / d.mean()) if d.size else math.nan,
+            "period_p50_ms": pct(d, 50) * 1e3, "period_p99_ms": pct(d, 99) * 1e3,
+            "period_max_ms": float(d.max() * 1e3) if d.size else math.nan,
+            "latency_p50_ms": pct(lat, 50) * 1e3, "latency_p99_ms": pct(lat, 99) * 1e3,
+            "late_ticks": float(self.late_ticks),
+        }
+
+    def summary(self) -> str:
+        s = self.stats()
+        return (f"{int(s['commands'])} commands at {s['rate_hz']:.2f} Hz (period p50 "
+                f"{s['period_p50_ms']:.2f} ms, p99 {s['period_p99_ms']:.2f} ms, max "
+                f"{s['period_max_ms']:.1f} ms), observation->command latency p50 "
+                f"{s['latency_p50_ms']:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms, "
+                f"{int(s['late_ticks'])} late ticks")

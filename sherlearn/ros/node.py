@@ -1,0 +1,158 @@
+"""The ROS 1 process plumbing: importing rospy, reaching the master, one node per process, and a
+``roscore`` launcher for tests, benchmarks and the stand-in.
+
+rospy comes from Debian's packages through a ``.pth`` file (scripts/ros_setup.sh); nothing here
+imports it at module import time, so ``import sherlearn`` never needs ROS.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+import xmlrpc.client
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+from urllib.parse import urlparse
+
+from sherlearn.errors import MissingDependencyError, RobotConnectionError
+
+_NODE: dict[str, str] = {}  # the node of this process: {"name": ..., "master": ...}
+
+
+def require_rospy() -> ModuleType:
+    """Import rospy, or say how to install it."""
+    try:
+        import rospy
+    except ImportError as err:
+        raise MissingDependencyError(
+            "the ROS backend needs rospy (ROS 1): run `bash scripts/ros_setup.sh` (Debian: "
+            "apt-get install ros-core python3-rospy python3-geometry-msgs python3-std-msgs "
+            f"python3-sensor-msgs, then the .pth it writes); import failed: {err}"
+        ) from err
+    return rospy
+
+
+class _TimeoutTransport(xmlrpc.client.Transport):
+    def __init__(self, timeout_s: float) -> None:
+        super().__init__()
+        self._timeout_s = timeout_s
+
+    def make_connection(self, host: Any) -> Any:
+        conn = super().make_connection(host)
+        conn.timeout = self._timeout_s
+        return conn
+
+
+def master_pid(uri: str, timeout_s: float) -> int:
+    """The master's pid via XML-RPC ``getPid``; raises OSError or TimeoutError after
+    ``timeout_s`` (never hangs, unlike rospy's own retry loop)."""
+    proxy = xmlrpc.client.ServerProxy(uri, transport=_TimeoutTransport(timeout_s))
+    code, _msg, pid = proxy.getPid("/sherlearn_probe")
+    if code != 1:
+        raise OSError(f"master answered getPid with code {code}")
+    return int(pid)
+
+
+def check_master(uri: str, timeout_s: float) -> int:
+    """Wait up to ``timeout_s`` for the master at ``uri``; RobotConnectionError if it never
+    answers."""
+    deadline = time.monotonic() + timeout_s
+    last: Exception | None = None
+    while True:
+        left = deadline - time.monotonic()
+        try:
+            return master_pid(uri, max(0.05, min(0.5, left)))
+        except (OSError, xmlrpc.client.Error) as err:
+            last = err
+        if time.monotonic() >= deadline:
+            raise RobotConnectionError(
+                f"no ROS master answered at {uri} within {timeout_s:.1f} s ({last}); start "
+                "`roscore` there, or pass --master-uri / set ROS_MASTER_URI to the robots' master"
+            )
+        time.sleep(0.05)
+
+
+def ensure_node(name: str, master_uri: str, timeout_s: float = 5.0) -> ModuleType:
+    """Start this process's ROS node once (checking the master first); rospy afterwards."""
+    rospy = require_rospy()
+    if _NODE:
+        if _NODE["master"] != master_uri:
+            raise RobotConnectionError(
+                f"this process's ROS node already talks to {_NODE['master']}; one process "
+                f"cannot also join {master_uri} (rospy allows one node per process)")
+        if rospy.is_shutdown():
+            raise RobotConnectionError("this process's ROS node has shut down; start a new "
+                                       "process to reconnect")
+        return rospy
+    check_master(master_uri, timeout_s)
+    os.environ["ROS_MASTER_URI"] = master_uri
+    host = urlparse(master_uri).hostname or ""
+    if host.startswith("127.") or host == "localhost":
+        # rospy advertises the machine's hostname otherwise, which need not resolve.
+        if "ROS_IP" not in os.environ and "ROS_HOSTNAME" not in os.environ:
+            os.environ["ROS_IP"] = "127.0.0.1"
+    rospy.init_node(name, anonymous=True, disable_signals=True, disable_rosout=True)
+    _NODE.update(name=rospy.get_name(), master=master_uri)
+    return rospy
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class RosCore:
+    """A ``roscore`` on a free loopback port, with ROS_HOME in a temporary folder.
+
+    ``with RosCore() as core: core.uri`` ... ``core.kill()`` ends it at once (tests of a dying
+    master). ``env`` is the environment for child processes that should join it.
+    """
+
+    def __init__(self, port: int | None = None, startup_timeout_s: float = 20.0) -> None:
+        self.port = port or free_port()
+        self.uri = f"http://127.0.0.1:{self.port}"
+        self.startup_timeout_s = startup_timeout_s
+        self._home = tempfile.mkdtemp(prefix="sherlearn-roshome-")
+        self.env = {**os.environ, "ROS_MASTER_URI": self.uri, "ROS_IP": "127.0.0.1",
+                    "ROS_HOME": self._home}
+        self.env.pop("ROS_HOSTNAME", None)
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> RosCore:
+        exe = shutil.which("roscore")
+        if exe is None:
+            raise MissingDependencyError("roscore not found: run `bash scripts/ros_setup.sh`")
+        log = open(Path(self._home) / "roscore.log", "wb")  # noqa: SIM115 - closed in kill()
+        self.proc = subprocess.Popen([exe, "-p", str(self.port)], env=self.env, stdout=log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self._log = log
+        check_master(self.uri, self.startup_timeout_s)
+        return self
+
+    def kill(self, sig: int = signal.SIGKILL) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)  # roscore's group: rosmaster and rosout too
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=5)
+        if getattr(self, "_log", None) is not None:
+            self._log.close()
+
+    def __enter__(self) -> RosCore:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.kill(signal.SIGINT)
+        shutil.rmtree(self._home, ignore_errors=True)

@@ -1,0 +1,30 @@
+"""The scripted surgeon, the demonstrator for everything downstream, completes the trial."""
+
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+N_TRIALS = 50
+
+
+def one(seed: int) -> tuple[bool, float, float]:
+    import sherlearn.env  # noqa: F401
+    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.rollout import run_episode
+    from sherlearn.teleop.scripted import ScriptedSurgeon
+
+    tr = run_episode(VesselFollowingEnv(safety="barrier"), ScriptedSurgeon(), seed=seed)
+    f = np.asarray(tr.sclera_force)
+    fmax = float(max(np.hypot(f[:, 0], f[:, 1]).max(), np.hypot(f[:, 2], f[:, 3]).max()))
+    return tr.success, tr.completion_time_s, fmax
+
+
+def test_scripted_surgeon_completes_95_percent_of_50_seeded_trials() -> None:
+    with ProcessPoolExecutor(2) as pool:
+        results = list(pool.map(one, range(N_TRIALS)))
+    ok = sum(r[0] for r in results)
+    print(f"scripted surgeon: {ok}/{N_TRIALS} trials, mean time "
+          f"{np.mean([r[1] for r in results]):.2f} s, max |F_s| "
+          f"{max(r[2] for r in results) * 1e3:.1f} mN")
+    assert ok >= 0.95 * N_TRIALS
+    assert max(r[2] for r in results) <= 0.120
