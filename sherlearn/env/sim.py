@@ -40,6 +40,11 @@ VESSELS: tuple[str, ...] = ("red", "green", "blue", "yellow")
 HOME_Q = np.zeros(5)
 
 
+def _cross(a: Array, b: Array) -> Array:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def scene_path() -> Path:
     return Path(str(resources.files("sherlearn") / "assets" / "scene.xml"))
 
@@ -136,6 +141,7 @@ class SimPair:
         self._bias = {a: np.zeros(5) for a in ARMS}
         self._tip_force_world = {a: np.zeros(3) for a in ARMS}
         self._reading: dict[str, ArmReading] = {}
+        self._truth: Truth | None = None
         self._stamp = 0.0
         self.time_s = 0.0
         self.reset()
@@ -216,7 +222,7 @@ class SimPair:
         for arm, a in self.arms.items():
             tip = d.site_xpos[a.tip_site]
             force = np.zeros(3)
-            dist = float(np.linalg.norm(tip))
+            dist = math.sqrt(float(tip @ tip))
             pen = dist + reach - eye.retina_radius_m
             if pen > 0.0:
                 force -= k * pen * tip / dist
@@ -231,11 +237,13 @@ class SimPair:
                     force += (k * ppen[hit] / np.maximum(dn[hit], 1e-9)) @ off[hit]
                 self._pin_pen = np.maximum(ppen, 0.0)
             self._tip_force_world[arm] = force
-            com = d.xipos[a.tool_body]
-            d.xfrc_applied[a.tool_body, :3] = force
-            d.xfrc_applied[a.tool_body, 3:] = np.cross(tip - com, force)
-            eye_torque -= np.cross(tip, force)
+            if force.any():
+                com = d.xipos[a.tool_body]
+                d.xfrc_applied[a.tool_body, :3] = force
+                d.xfrc_applied[a.tool_body, 3:] = _cross(tip - com, force)
+                eye_torque -= _cross(tip, force)
         d.xfrc_applied[self.eye_body, 3:] = eye_torque
+        self._truth = None
 
     # ------------------------------------------------------------------ sensors
     def true_sclera_force(self, arm: str) -> Array:
@@ -293,9 +301,12 @@ class SimPair:
         """Nothing to release for the simulator."""
 
     def truth(self) -> Truth:
+        """Ground truth after the last tick (cached until the next one)."""
+        if self._truth is not None:
+            return self._truth
         d = self.data
         qe = d.qpos[self.eye_qadr : self.eye_qadr + 3]
-        return Truth(
+        self._truth = Truth(
             sclera_force={a: self.true_sclera_force(a) for a in ARMS},
             tip_world={a: d.site_xpos[self.arms[a].tip_site].copy() for a in ARMS},
             retina_penetration=self._retina_pen,
@@ -303,6 +314,7 @@ class SimPair:
             pins_world=d.site_xpos[self.pin_sites].copy(),
             eye_rotation_rad=float(np.linalg.norm(qe)),
         )
+        return self._truth
 
     def world_to_base(self, arm: str, p_world: Array) -> Array:
         a = self.arms[arm]

@@ -34,11 +34,11 @@ from sherlearn.safety.qp import (
     barrier_rows,
     build_joint_qp,
     joint_bounds,
-    port_map,
     solve_joint_qp,
 )
 
 Array = NDArray[np.float64]
+_ZERO2 = np.zeros(2)
 
 
 class SafetyMode(enum.StrEnum):
@@ -176,9 +176,9 @@ class ArmSafety:
     def reset(self) -> None:
         for ax in self.axes:
             ax.reset()
-        self._prev_force: Array | None = None
-        self._prev_port_rate = np.zeros(2)
-        self._disturbance = np.zeros(2)
+        self._prev_force: tuple[float, float] | None = None
+        self._prev_port_rate: tuple[float, float] = (0.0, 0.0)
+        self._disturbance: tuple[float, float] = (0.0, 0.0)
 
     def _stop(self, fault: Fault, message: str, twist: Array) -> tuple[Array, ArmReport]:
         zero = np.zeros(5)
@@ -194,73 +194,81 @@ class ArmSafety:
         """One tick: nominal body twist (6,) [m/s, rad/s] -> joint velocities (5,)."""
         cfg = self.config
         nominal = np.asarray(nominal, dtype=float)
-        if nominal.shape != (6,) or not np.all(np.isfinite(nominal)):
+        if nominal.shape != (6,) or not np.isfinite(nominal).all():
             return self._stop(Fault.BAD_COMMAND,
-                              f"nominal twist must be 6 finite floats, got shape "
-                              f"{nominal.shape} with non-finite values: "
-                              f"{not np.all(np.isfinite(nominal))}", np.zeros(6))
+                              f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
+                              f"{nominal.shape}" + ("" if nominal.shape != (6,) else
+                                                    " with non-finite values"), np.zeros(6))
         if reading is None:
             return self._stop(Fault.STALE_FORCE, "no force reading", nominal)
         force = np.asarray(reading.sclera_force, dtype=float)
         q = np.asarray(reading.q, dtype=float)
-        age = t_s - reading.force_stamp_s
-        if force.shape != (2,) or not np.all(np.isfinite(force)) or not np.all(np.isfinite(q)):
+        if force.shape != (2,) or q.shape != (5,) or not (
+                np.isfinite(force).all() and np.isfinite(q).all()):
             return self._stop(Fault.STALE_FORCE, "force or joint reading missing or non-finite",
                               nominal)
+        age = t_s - reading.force_stamp_s
         if age > cfg.stale_after_s:
             return self._stop(Fault.STALE_FORCE,
                               f"force reading {age * 1e3:.0f} ms old (bound "
                               f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
+        fx, fy = float(force[0]), float(force[1])
 
         jac = self.kin.body_jacobian_closed_form(q)
-        use_afc = cfg.mode is not SafetyMode.OFF
-        desired = self._scaling * nominal
         active = (False, False)
-        f_d = np.zeros(2)
-        if use_afc:
-            outs = [ax.step(float(force[i]), t_s, self.dt) for i, ax in enumerate(self.axes)]
-            active = (outs[0].active, outs[1].active)
-            f_d = np.array([o.desired_force_n for o in outs])
+        f_d = _ZERO2
+        if cfg.mode is not SafetyMode.OFF:
+            ox = self.axes[0].step(fx, t_s, self.dt)
+            oy = self.axes[1].step(fy, t_s, self.dt)
+            active = (ox.active, oy.active)
+            f_d = np.array([ox.desired_force_n, oy.desired_force_n])
             desired = hybrid_twist(nominal, self._scaling, active,
-                                   (outs[0].velocity_mps, outs[1].velocity_mps))
-        alpha = np.array([ax.alpha for ax in self.axes])
-        k_hat = max(cfg.port_stiffness_npm, 1.0 / float(max(alpha.min(), 1e-9)))
-        depth = float(reading.insertion_depth) if math.isfinite(reading.insertion_depth) else 0.0
+                                   (ox.velocity_mps, oy.velocity_mps))
+        else:
+            desired = self._scaling * nominal
+        ax_, ay_ = self.axes[0].alpha, self.axes[1].alpha
+        alpha = np.array([ax_, ay_])
+        k_hat = max(cfg.port_stiffness_npm, 1.0 / max(min(ax_, ay_), 1e-9))
+        depth = float(reading.insertion_depth)
+        if not math.isfinite(depth):
+            depth = 0.0
 
         # Force rate the arm's own last motion does not explain (the other arm, the eye).
         if self._prev_force is not None:
-            measured = (force - self._prev_force) / self.dt
-            ext = measured - k_hat * self._prev_port_rate
             a = cfg.disturbance_filter
-            self._disturbance = a * self._disturbance + (1.0 - a) * ext
-            norm = float(np.linalg.norm(self._disturbance))
+            ex = (fx - self._prev_force[0]) / self.dt - k_hat * self._prev_port_rate[0]
+            ey = (fy - self._prev_force[1]) / self.dt - k_hat * self._prev_port_rate[1]
+            dx = a * self._disturbance[0] + (1.0 - a) * ex
+            dy = a * self._disturbance[1] + (1.0 - a) * ey
+            norm = math.hypot(dx, dy)
             if norm > cfg.disturbance_max_nps:
-                self._disturbance *= cfg.disturbance_max_nps / norm
-        self._prev_force = force.copy()
+                dx, dy = dx * cfg.disturbance_max_nps / norm, dy * cfg.disturbance_max_nps / norm
+            self._disturbance = (dx, dy)
+        self._prev_force = (fx, fy)
 
         lb, ub = joint_bounds(q, self._q_min, self._q_max, self._qd_max, self._qdd_max, self.dt)
         barrier = None
         if cfg.mode is SafetyMode.BARRIER:
             limit = cfg.limit_n - cfg.margin_n
-            barrier = barrier_rows(jac, BarrierInput(force, self._disturbance, k_hat, depth,
-                                                     limit, cfg.engage_ratio * limit), self.dt)
+            barrier = barrier_rows(jac, BarrierInput(force, np.array(self._disturbance), k_hat,
+                                                     depth, limit, cfg.engage_ratio * limit),
+                                   self.dt)
         qp = build_joint_qp(jac, desired, self._weights, cfg.damping, lb, ub, barrier)
         res = solve_joint_qp(qp, cfg.solver)
         if res.qd is None:
             fault = Fault.INFEASIBLE if res.status == "infeasible" else Fault.SOLVER_FAILURE
-            self._prev_port_rate = np.zeros(2)
+            self._prev_port_rate = (0.0, 0.0)
             zero, rep = self._stop(fault, f"QP {res.status} ({qp.barrier_rows} barrier rows)",
                                    nominal)
-            self._prev_force = force.copy()
+            self._prev_force = (fx, fy)
             return zero, rep
-        qd = np.clip(res.qd, lb, ub)
+        qd = np.minimum(np.maximum(res.qd, lb), ub)
         applied = jac @ qd
-        self._prev_port_rate = port_map(depth) @ applied
-        report = ArmReport(
-            Fault.OK, "", active, f_d, alpha, qp.barrier_rows > 0 and bool(
-                np.any(qp.G @ qd >= qp.h - 1e-9)),
-            float(np.linalg.norm(applied - nominal)), res.status, qd, applied, desired,
-        )
+        self._prev_port_rate = (applied[0] - depth * applied[4], applied[1] + depth * applied[3])
+        barrier_on = qp.barrier_rows > 0 and bool((qp.G @ qd >= qp.h - 1e-9).any())
+        err = applied - nominal
+        report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on,
+                           math.sqrt(float(err @ err)), res.status, qd, applied, desired)
         return qd, report
 
 

@@ -121,10 +121,37 @@ class QPResult:
     status: str  # "ok" | "infeasible" | "solver_failure"
 
 
+def _solve_daqp(qp: JointQP) -> QPResult:
+    """daqp called directly: the same solver qpsolvers wraps, without ~10 us of checks."""
+    import daqp
+
+    n = qp.P.shape[0]
+    a = qp.G if qp.G.shape[0] else np.zeros((0, n))
+    upper = np.concatenate([qp.ub, qp.h])
+    lower = np.concatenate([qp.lb, np.full(qp.h.shape[0], -1e30)])
+    x, _, flag, _ = daqp.solve(qp.P, qp.q, a, upper, lower, np.zeros(upper.shape[0], np.intc))
+    if flag == -1:
+        return QPResult(None, "infeasible")
+    if flag < 1 or not np.all(np.isfinite(x)):
+        return QPResult(None, "solver_failure")
+    return QPResult(np.asarray(x, dtype=float), "ok")
+
+
 def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
-    """Solve with qpsolvers; an infeasible or failed problem returns ``qd=None``."""
+    """Solve; an infeasible or failed problem returns ``qd=None`` with its status.
+
+    ``solver="daqp"`` calls daqp directly (fastest measured, benchmarks/safety_latency.py);
+    any other name goes through ``qpsolvers.solve_qp(..., solver=name)``, e.g. ``"quadprog"``,
+    ``"proxqp"``, ``"osqp"``, or ``"qpsolvers:daqp"`` for daqp through qpsolvers.
+    """
     if np.any(qp.lb > qp.ub + 1e-12):
         return QPResult(None, "infeasible")
+    if solver == "daqp":
+        try:
+            return _solve_daqp(qp)
+        except Exception:  # noqa: BLE001 - reported as a solver failure
+            return QPResult(None, "solver_failure")
+    solver = solver.removeprefix("qpsolvers:")
     g = qp.G if qp.G.shape[0] else None
     h = qp.h if qp.G.shape[0] else None
     try:
