@@ -70,7 +70,7 @@ class SherParams:
     def q_soft_min(self) -> NDArray[np.float64]:
         """Limits the optimizer keeps to (hard limits less the margins)."""
         m = np.array([self.limit_margin_m] * 3 + [self.limit_margin_rad] * 2)
-        return self.q_min + m
+        return np.asarray(self.q_min + m, dtype=np.float64)
 
     @property
     def q_soft_max(self) -> NDArray[np.float64]:

@@ -31,7 +31,8 @@ class PairObservation:
 class RobotBackend(Protocol):
     """What ``record``, ``eval`` and ``teleop`` need of a robot pair."""
 
-    control_dt_s: float
+    @property
+    def control_dt_s(self) -> float: ...
 
     def observe(self) -> PairObservation: ...
 

@@ -90,9 +90,9 @@ def run_episode(
     if callable(reset):
         reset()
     trace = EpisodeTrace(seed=seed, task=info["task"], vessel_order=tuple(info["vessel_order"]))
-    for obs, action, info in iterate(env, policy, obs, before_step):
+    for seen, action, info in iterate(env, policy, obs, before_step):
         report: PairReport = info["safety"]
-        frame = make_frame(obs, action, report)
+        frame = make_frame(seen, action, report)
         if on_frame is not None:
             on_frame(frame, info)
         feats = frame

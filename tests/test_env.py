@@ -89,8 +89,10 @@ def test_safety_mode_is_a_constructor_argument() -> None:
 def test_time_limit_truncates() -> None:
     e = gym.make(ENV_ID, time_limit_s=0.2).unwrapped
     e.reset(seed=0)
-    for k in range(20):
+    steps = 0
+    for _ in range(20):
         *_, term, trunc, _ = e.step(np.zeros(12, dtype=np.float32))
+        steps += 1
         if trunc:
             break
-    assert trunc and not term and k == 19
+    assert trunc and not term and steps == 20

@@ -138,7 +138,7 @@ class SimPair:
         }
         self.intersection_site = m.site("intersection").id
         self.rng = np.random.default_rng(0)
-        self._bias = {a: np.zeros(5) for a in ARMS}
+        self._bias: dict[str, Array] = {a: np.zeros(5) for a in ARMS}
         self._tip_force_world = {a: np.zeros(3) for a in ARMS}
         self._reading: dict[str, ArmReading] = {}
         self._truth: Truth | None = None
@@ -187,7 +187,7 @@ class SimPair:
         mujoco.mj_forward(m, d)
         sp = self.params.sensors
         for arm in ARMS:
-            self._bias[arm] = self.rng.normal(0.0, sp.bias_sd_n, 5)
+            self._bias[arm] = np.asarray(self.rng.normal(0.0, sp.bias_sd_n, 5), dtype=float)
             self._tip_force_world[arm][:] = 0.0
         self.time_s = 0.0
         self._stamp = -1.0
@@ -249,7 +249,7 @@ class SimPair:
     def true_sclera_force(self, arm: str) -> Array:
         """(2,) force the tool applies to the sclera, in {B} [N] (no sensor model)."""
         a = self.arms[arm]
-        return self.data.qfrc_passive[a.port_d : a.port_d + 2].copy()
+        return np.array(self.data.qfrc_passive[a.port_d : a.port_d + 2], dtype=float)
 
     def _read_sensors(self) -> None:
         sp = self.params.sensors
@@ -322,7 +322,7 @@ class SimPair:
 
     def vessel_world(self, vessel: str) -> Array:
         """(7, 3) polyline of a vessel on the retina, world frame."""
-        return self.data.site_xpos[self.vessel_sites[vessel]].copy()
+        return np.array(self.data.site_xpos[self.vessel_sites[vessel]], dtype=float)
 
     def intersection_world(self) -> Array:
-        return self.data.site_xpos[self.intersection_site].copy()
+        return np.array(self.data.site_xpos[self.intersection_site], dtype=float)

@@ -91,7 +91,7 @@ class VesselTrial:
         return self.state
 
     def eye_rotation(self) -> Array:
-        return self.sim.data.xmat[self.sim.eye_body].reshape(3, 3)
+        return np.asarray(self.sim.data.xmat[self.sim.eye_body], dtype=float).reshape(3, 3)
 
     def target_world(self) -> Array:
         s = self.state
@@ -127,7 +127,7 @@ class VesselTrial:
         if wp.vessel is not None:
             s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
         if s.index < len(s.waypoints):
-            reached = np.linalg.norm(tip - rot @ wp.eye_pos) < REACH_TOL_M
+            reached = bool(np.linalg.norm(tip - rot @ wp.eye_pos) < REACH_TOL_M)
             if wp.is_pin:
                 reached = wp.vessel in s.pins_touched
             if reached:

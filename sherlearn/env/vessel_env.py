@@ -79,7 +79,7 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         self.max_steps = int(round(time_limit_s / control_dt_s))
         bound = action_bound()
         self.action_space = gym.spaces.Box(-bound, bound, dtype=F32)
-        self.observation_space = gym.spaces.Dict({
+        self.observation_space = gym.spaces.Dict({  # type: ignore[assignment]
             f.key: gym.spaces.Box(-np.inf, np.inf, (f.dim,), dtype=F32)
             for f in OBSERVATION_FEATURES
         })
@@ -129,7 +129,8 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.sim.model, *self._size)
         self._renderer.update_scene(self.sim.data, camera="microscope")
-        return self._renderer.render()
+        frame: NDArray[np.uint8] = self._renderer.render()
+        return frame
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -157,23 +158,23 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         return float(r)
 
     def _observation(self, obs: PairObservation) -> dict[str, NDArray[np.float32]]:
-        r, l = obs.arms["right"], obs.arms["left"]
+        r, lf = obs.arms["right"], obs.arms["left"]
         target_w = self.trial.target_world()
         target_rel = self.sim.world_to_base("right", target_w) - r.tip_pose[:3, 3]
         wp = self.trial.current()
         state = np.concatenate([
-            r.q, l.q, r.tip_pose[:3, 3], l.tip_pose[:3, 3], r.tip_pose[:3, 2], l.tip_pose[:3, 2],
-            [r.insertion_depth, l.insertion_depth], target_rel,
+            r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
+            [r.insertion_depth, lf.insertion_depth], target_rel,
             [float(wp.is_pin), self.trial.state.done_fraction],
         ])
         pose = np.concatenate([
-            r.tip_pose[:3, 3], _quat(r.tip_pose[:3, :3]), l.tip_pose[:3, 3], _quat(l.tip_pose[:3, :3])
+            r.tip_pose[:3, 3], _quat(r.tip_pose[:3, :3]), lf.tip_pose[:3, 3], _quat(lf.tip_pose[:3, :3])
         ])
         return {
             "observation.state": state.astype(F32),
-            "observation.sclera_force": np.concatenate([r.sclera_force, l.sclera_force]).astype(F32),
-            "observation.tip_force": np.concatenate([r.tip_force, l.tip_force]).astype(F32),
-            "observation.joint_velocity": np.concatenate([r.qd, l.qd]).astype(F32),
+            "observation.sclera_force": np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32),
+            "observation.tip_force": np.concatenate([r.tip_force, lf.tip_force]).astype(F32),
+            "observation.joint_velocity": np.concatenate([r.qd, lf.qd]).astype(F32),
             "observation.tip_pose": pose.astype(F32),
             "observation.handle_wrench": self.handle_wrench.copy(),
             "observation.pedal": self.pedal.copy(),

@@ -216,7 +216,8 @@ class ArmSafety:
 
         jac = self.kin.body_jacobian_closed_form(q)
         active = (False, False)
-        f_d = _ZERO2
+        f_d: Array = _ZERO2
+        desired: Array
         if cfg.mode is not SafetyMode.OFF:
             ox = self.axes[0].step(fx, t_s, self.dt)
             oy = self.axes[1].step(fy, t_s, self.dt)
@@ -282,17 +283,17 @@ class PairReport:
 
     def features(self) -> dict[str, NDArray[np.float32]]:
         """The ``safety.*`` features of sherlearn.features, as float32 arrays."""
-        r, l = self.right, self.left
+        r, lf = self.right, self.left
         f32 = np.float32
         return {
-            "safety.applied_joint_velocity": np.concatenate([r.joint_velocity, l.joint_velocity]).astype(f32),
-            "safety.applied_twist": np.concatenate([r.applied_twist, l.applied_twist]).astype(f32),
-            "safety.afc_active": np.array([*r.afc_active, *l.afc_active], dtype=f32),
-            "safety.desired_force": np.concatenate([r.desired_force_n, l.desired_force_n]).astype(f32),
-            "safety.compliance": np.concatenate([r.compliance_m_per_n, l.compliance_m_per_n]).astype(f32),
-            "safety.barrier_active": np.array([r.barrier_active, l.barrier_active], dtype=f32),
-            "safety.correction": np.array([r.correction, l.correction], dtype=f32),
-            "safety.fault": np.array([int(r.fault), int(l.fault)], dtype=f32),
+            "safety.applied_joint_velocity": np.concatenate([r.joint_velocity, lf.joint_velocity]).astype(f32),
+            "safety.applied_twist": np.concatenate([r.applied_twist, lf.applied_twist]).astype(f32),
+            "safety.afc_active": np.array([*r.afc_active, *lf.afc_active], dtype=f32),
+            "safety.desired_force": np.concatenate([r.desired_force_n, lf.desired_force_n]).astype(f32),
+            "safety.compliance": np.concatenate([r.compliance_m_per_n, lf.compliance_m_per_n]).astype(f32),
+            "safety.barrier_active": np.array([r.barrier_active, lf.barrier_active], dtype=f32),
+            "safety.correction": np.array([r.correction, lf.correction], dtype=f32),
+            "safety.fault": np.array([int(r.fault), int(lf.fault)], dtype=f32),
         }
 
 
@@ -321,6 +322,7 @@ class SafetyLayer:
              t_s: float) -> tuple[SafeCommand, PairReport]:
         """Nominal (12,) = right twist then left twist -> a SafeCommand and the report."""
         arr = np.asarray(nominal, dtype=float)
+        parts: list[Array]
         if arr.shape != (12,):
             parts = [np.full(6, np.nan), np.full(6, np.nan)]
         else:

@@ -108,6 +108,8 @@ def build_joint_qp(
     jw = jac * weights[:, None]
     p = jw.T @ jw + damping * np.eye(jac.shape[1])
     c = -(jw.T @ (weights * twist))
+    g: Array
+    h: Array
     if barrier is None:
         g, h = np.zeros((0, jac.shape[1])), np.zeros(0)
     else:

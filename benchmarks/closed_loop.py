@@ -1,0 +1,112 @@
+"""Closed-loop control ticks per second and the real-time factor, beside its peers.
+
+One tick = the safety layer for both arms + 10 physics steps (1 kHz under 100 Hz control) +
+ports, retina and pin contacts + FBG sensors + the task's bookkeeping: ``env.step``. The
+scripted surgeon's actions are computed outside the timed region. One process, one core.
+
+Peers in the same run:
+  - MuJoCo's bare ``mj_step`` on our own model, converted to ticks/s (the limit);
+  - gym-aloha's bimanual MuJoCo environment (physics only, its 50 Hz control), when its venv
+    exists (it pins mujoco<3.9 and cannot share ours): ``bash benchmarks/setup_peers.sh``.
+Target (DESIGN.md section 6): >= 100x real time on one core.
+
+    .venv/bin/python benchmarks/closed_loop.py
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import line, machine  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ALOHA_PY = ROOT / ".bench" / "aloha" / "bin" / "python"
+
+
+def ours(episodes: int = 3) -> tuple[float, float]:
+    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.teleop.scripted import ScriptedSurgeon
+
+    env = VesselFollowingEnv()
+    pol = ScriptedSurgeon()
+    ticks, busy = 0, 0.0
+    for seed in range(episodes):
+        obs, _ = env.reset(seed=seed)
+        while True:
+            act = pol(obs)
+            t0 = time.perf_counter()
+            obs, _, term, trunc, _ = env.step(act)
+            busy += time.perf_counter() - t0
+            ticks += 1
+            if term or trunc:
+                break
+    rate = ticks / busy
+    return rate, rate * env.params.sim.control_dt_s
+
+
+def bare_mj_step(seconds: float = 3.0) -> float:
+    from sherlearn.env.sim import SimPair
+
+    sim = SimPair()
+    m, d = sim.model, sim.data
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        mujoco.mj_step(m, d, nstep=1000)
+        n += 1000
+    return n / (time.perf_counter() - t0)
+
+
+ALOHA_SNIPPET = r"""
+import json, time, gymnasium as gym, gym_aloha  # noqa
+from gym_aloha.env import AlohaEnv
+env = AlohaEnv("insertion", obs_type="pixels_agent_pos")
+env.reset(seed=0)
+physics = env._env.physics
+a = env.action_space.sample() * 0
+n, t0 = 0, time.perf_counter()
+while time.perf_counter() - t0 < 3.0:
+    env._env.step(a)  # dm_control step: physics and task, no rendering
+    n += 1
+print(json.dumps({"steps_per_s": n / (time.perf_counter() - t0), "control_hz": 50}))
+"""
+
+
+def aloha() -> dict[str, float] | None:
+    if not ALOHA_PY.exists():
+        return None
+    try:
+        out = subprocess.run([str(ALOHA_PY), "-c", ALOHA_SNIPPET], capture_output=True,
+                             text=True, timeout=120, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError) as err:
+        print(f"gym-aloha peer failed: {err}")
+        return None
+
+
+def main() -> int:
+    print(f"machine: {machine()}")
+    rate, rtf = ours()
+    print(f"closed loop: {rate:.0f} ticks/s, real-time factor {rtf:.1f}x (target >= 100x)")
+    steps = bare_mj_step()
+    limit = steps / 10
+    print(line("closed-loop ticks/s vs bare mj_step on our model (10 substeps/tick)", rate, limit,
+               "ticks/s", f"mj_step {steps:.0f}/s"))
+    peer = aloha()
+    if peer is None:
+        print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
+    else:
+        print(line("real-time factor vs gym-aloha physics-only", rtf,
+                   peer["steps_per_s"] / peer["control_hz"], "x real time", "gym-aloha insertion"))
+    print(line("real-time factor vs target", rtf, 100.0, "x", "DESIGN.md target 100x"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
