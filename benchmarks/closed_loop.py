@@ -64,17 +64,30 @@ def bare_mj_step(seconds: float = 3.0) -> float:
 
 
 ALOHA_SNIPPET = r"""
-import json, time, gymnasium as gym, gym_aloha  # noqa
-from gym_aloha.env import AlohaEnv
-env = AlohaEnv("insertion", obs_type="pixels_agent_pos")
-env.reset(seed=0)
-physics = env._env.physics
-a = env.action_space.sample() * 0
+import json, time
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from gym_aloha.constants import ASSETS_DIR, DT
+from gym_aloha.tasks.sim import BOX_POSE, InsertionTask
+from gym_aloha.utils import sample_insertion_pose
+BOX_POSE[0] = np.concatenate(sample_insertion_pose(0))
+physics = mujoco.Physics.from_xml_path(str(ASSETS_DIR / "bimanual_viperx_insertion.xml"))
+task = InsertionTask()
+env = control.Environment(physics, task, float("inf"), control_timestep=DT, n_sub_steps=None,
+                          flat_observation=False)
+with physics.reset_context():  # env.reset() would render the cameras
+    task.initialize_episode(physics)
+a = np.zeros(14)
+n_sub = env._n_sub_steps
 n, t0 = 0, time.perf_counter()
-while time.perf_counter() - t0 < 3.0:
-    env._env.step(a)  # dm_control step: physics and task, no rendering
+while time.perf_counter() - t0 < 3.0:  # physics and task, as control.Environment.step, no images
+    task.before_step(a, physics)
+    physics.step(n_sub)
+    task.after_step(physics)
+    task.get_reward(physics)
     n += 1
-print(json.dumps({"steps_per_s": n / (time.perf_counter() - t0), "control_hz": 50}))
+print(json.dumps({"steps_per_s": n / (time.perf_counter() - t0), "control_hz": 1.0 / DT}))
 """
 
 
