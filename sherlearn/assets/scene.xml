@@ -44,8 +44,9 @@
       <joint name="eye_rx" type="hinge" axis="1 0 0" stiffness="0.014" damping="4e-4" armature="1e-7"/>
       <joint name="eye_ry" type="hinge" axis="0 1 0" stiffness="0.014" damping="4e-4" armature="1e-7"/>
       <joint name="eye_rz" type="hinge" axis="0 0 1" stiffness="0.014" damping="4e-4" armature="1e-7"/>
-      <geom name="sclera" type="sphere" size="0.012" rgba="0.95 0.93 0.9 0.12" contype="0" conaffinity="0"/>
-      <geom name="retina" type="sphere" size="0.0109" rgba="0.85 0.45 0.35 0.08" contype="0" conaffinity="0" group="3"/>
+      <!-- visual only; group 3 (hidden by default) so the microscope sees the fundus -->
+      <geom name="sclera" type="sphere" size="0.012" rgba="0.95 0.93 0.9 0.25" contype="0" conaffinity="0" group="3"/>
+      <geom name="fundus" type="cylinder" pos="0 0 -0.0112" size="0.0065 0.00005" rgba="0.85 0.42 0.25 1" contype="0" conaffinity="0" group="2"/>
       <site name="port_right" pos="0.006 0 0.0103923" size="0.0004" rgba="0 1 1 1"/>
       <site name="port_left" pos="-0.006 0 0.0103923" size="0.0004" rgba="0 1 1 1"/>
       <site name="intersection" pos="0 0 -0.011" size="0.0002" rgba="1 1 1 1"/>

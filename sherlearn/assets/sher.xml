@@ -34,7 +34,7 @@
 
   <worldbody>
     <body name="base" childclass="sher">
-      <geom type="box" size="0.03 0.03 0.004" pos="0 0 -0.004" rgba="0.3 0.3 0.35 1"/>
+      <geom type="box" size="0.015 0.02 0.004" pos="0.03 0 -0.004" rgba="0.3 0.3 0.35 1"/>
       <body name="x_stage">
         <joint name="x" class="prismatic" axis="1 0 0" range="-0.05 0.05"/>
         <inertial pos="0 0 0" mass="0.3" diaginertia="1e-4 1e-4 1e-4"/>
