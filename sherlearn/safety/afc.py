@@ -16,8 +16,8 @@ signed (Fig. 4 shows negative components being limited), so we activate on
 Sign convention: ``F_si`` is the force the tool applies to the sclera, in {B}; moving the tool
 along +x_B raises F_sx, so the compliance alpha is positive (about 1 / port stiffness).
 
-Gains (``AfcConfig``), chosen in simulation (see the docstring of each field): the paper
-publishes none.
+Gains (``AfcConfig``), chosen in simulation (see the docstring of each field and
+benchmarks/afc_tuning.py): the paper publishes none.
 """
 
 from __future__ import annotations
@@ -42,12 +42,16 @@ class AfcConfig:
     release_ratio: float = 0.75
     """Stay active while |F| > release_ratio * T_s (Algorithm 1)."""
     k_f: float = 0.10
-    """K_f [m/(s N)]: with a ~100 N/m port, the force error decays at ~10 /s. Larger values
-    (0.3) chattered against the 200 Hz FBG updates in simulation; smaller (0.03) let the
-    scripted surgeon's pushes overshoot the 120 mN limit by more than the paper reports."""
+    """K_f [m/(s N)]: with a ~100 N/m port the force error decays at ~10 /s.
+    Chosen with ``benchmarks/afc_tuning.py`` (paper mode, 8 s of random full-speed commands,
+    one seed, measured 2026-12-12): K_f = 0.03 / 0.1 / 0.3 gave peak sclera forces of
+    116 / 113 / 107 mN (right) and 119 / 118 / 108 mN (left), but the AFC's lateral command
+    reversed sign 0 / 25 / 55 times per second while active. 0.1 trades a few mN of peak for
+    half the chatter of 0.3 (a real SHER's Galil loop would feel that chatter)."""
     gamma: float = 20.0
-    """Gamma [m/N^3]: adaptation gain of Eq. (9). 20 moves alpha by ~10 % of its value within
-    one activation on the simulated port, without the estimate going negative."""
+    """Gamma [m/N^3]: adaptation gain of Eq. (9). The same sweep found peaks within 2 mN for
+    Gamma = 5, 20, 80 (an 8 s run leaves little excitation); 20 lets the estimate converge on a
+    spring of known stiffness within ~1 % (tests/test_safety_afc.py) without going negative."""
     alpha0_m_per_n: float = 0.005
     """Initial compliance estimate alpha(0) [m/N] (half of 1/100 N/m, on the safe side)."""
     alpha_min_m_per_n: float = 1e-4
