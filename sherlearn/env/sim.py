@@ -108,11 +108,13 @@ class _Arm:
         base = m.body(f"{arm}/base").id
         self.base_pos = np.zeros(3)
         self.base_rot = np.eye(3)
+        self.base_rot_t = np.eye(3)
         self._base_id = base
 
     def cache_base(self, d: mujoco.MjData) -> None:
         self.base_pos = d.xpos[self._base_id].copy()
         self.base_rot = d.xmat[self._base_id].reshape(3, 3).copy()
+        self.base_rot_t = self.base_rot.T.copy()
 
 
 class SimPair:
@@ -191,6 +193,9 @@ class SimPair:
             self._tip_force_world[arm][:] = 0.0
         self.time_s = 0.0
         self._stamp = -1.0
+        self._noise_buf = np.empty((0, 11))
+        self._noise_i = 0
+        self._reading = {}
         self._contacts()
         self._read_sensors()
 
@@ -202,7 +207,9 @@ class SimPair:
         """Servo joint velocities for one tick. Private: only :meth:`apply` calls it."""
         m, d = self.model, self.data
         for arm, a in self.arms.items():
-            d.ctrl[a.ctrl] = np.tile(qd[arm], 2)
+            v = qd[arm]
+            d.ctrl[a.act] = v
+            d.ctrl[a.act_ff] = v
         mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
         self.time_s += self.params.sim.control_dt_s
         self._contacts()
@@ -251,37 +258,43 @@ class SimPair:
         a = self.arms[arm]
         return np.array(self.data.qfrc_passive[a.port_d : a.port_d + 2], dtype=float)
 
+    def _noise(self) -> Array:
+        """(11,) standard normals for one FBG update of both tools (drawn 1024 at a time)."""
+        if self._noise_i >= self._noise_buf.shape[0]:
+            self._noise_buf = self.rng.standard_normal((1024, 11))
+            self._noise_i = 0
+        row = self._noise_buf[self._noise_i]
+        self._noise_i += 1
+        return row
+
     def _read_sensors(self) -> None:
         sp = self.params.sensors
         d = self.data
         period = 1.0 / sp.update_rate_hz
         stamp = math.floor(self.time_s / period + 1e-9) * period
-        fresh = stamp > self._stamp
-        sd = sp.raw_noise_n / math.sqrt(sp.samples_per_update)
-        for arm, a in self.arms.items():
+        fresh = stamp > self._stamp or not self._reading
+        if fresh:
+            sd = sp.raw_noise_n / math.sqrt(sp.samples_per_update)
+            z = self._noise()
+        for i, (arm, a) in enumerate(self.arms.items()):
             rot = d.site_xmat[a.tip_site].reshape(3, 3)
-            tip_w = d.site_xpos[a.tip_site]
             pose = np.eye(4)
-            pose[:3, :3] = a.base_rot.T @ rot
-            pose[:3, 3] = a.base_rot.T @ (tip_w - a.base_pos)
-            q = d.qpos[a.qadr].copy()
-            qd = d.qvel[a.dadr].copy()
-            old = self._reading.get(arm)
-            if fresh or old is None:
-                f_s = self.true_sclera_force(arm)
-                f_t = rot.T @ self._tip_force_world[arm]
-                noise = self.rng.normal(0.0, sd, 5)
-                meas = np.concatenate([f_s, f_t]) + self._bias[arm] + noise
+            pose[:3, :3] = a.base_rot_t @ rot
+            pose[:3, 3] = a.base_rot_t @ (d.site_xpos[a.tip_site] - a.base_pos)
+            q = d.qpos[a.qadr]
+            qd = d.qvel[a.dadr]
+            if fresh:
+                meas = np.empty(5)
+                meas[:2] = d.qfrc_passive[a.port_d : a.port_d + 2]
+                meas[2:] = rot.T @ self._tip_force_world[arm]
+                meas += self._bias[arm] + sd * z[5 * i : 5 * i + 5]
                 meas = np.round(meas / sp.resolution_n) * sp.resolution_n
-                depth = float(d.qpos[a.ins_q]) + self.rng.normal(0.0, sp.depth_noise_m)
-                self._reading[arm] = ArmReading(
-                    q, qd, pose, meas[:2], meas[2:], depth, stamp
-                )
+                depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
+                self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp)
             else:
-                self._reading[arm] = ArmReading(
-                    q, qd, pose, old.sclera_force, old.tip_force, old.insertion_depth,
-                    old.force_stamp_s,
-                )
+                old = self._reading[arm]
+                self._reading[arm] = ArmReading(q, qd, pose, old.sclera_force, old.tip_force,
+                                                old.insertion_depth, old.force_stamp_s)
         self._stamp = max(self._stamp, stamp)
 
     def reading(self, arm: str) -> ArmReading:

@@ -11,6 +11,7 @@ no retina contact outside the pins; within the time limit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -73,6 +74,10 @@ class VesselTrial:
         sim.reset()
         self.vessels = {v: sim.vessel_world(v) for v in VESSELS}
         self.intersection = sim.intersection_world()
+        self._segments = {}
+        for v, pts in self.vessels.items():
+            ab = pts[1:] - pts[:-1]
+            self._segments[v] = (pts[:-1], ab, (ab * ab).sum(axis=1))
         self.state = TrialState(order=VESSELS, waypoints=[])
 
     def _hover(self, p: Array) -> Array:
@@ -143,9 +148,7 @@ class VesselTrial:
         """Distance from the tip, projected on the retina, to the vessel's polyline [m]."""
         p = rot.T @ tip_world
         p = p * (self.eye.retina_radius_m / max(float(np.linalg.norm(p)), 1e-9))
-        pts = self.vessels[vessel]
-        a, b = pts[:-1], pts[1:]
-        ab = b - a
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-        closest = a + t[:, None] * ab
-        return float(np.min(np.linalg.norm(closest - p, axis=1)))
+        a, ab, ab2 = self._segments[vessel]
+        t = np.clip(((p - a) * ab).sum(axis=1) / ab2, 0.0, 1.0)
+        diff = a + t[:, None] * ab - p
+        return math.sqrt(float((diff * diff).sum(axis=1).min()))
