@@ -1,0 +1,30 @@
+"""The CLI's front door: help that teaches, the default demo, one-line errors."""
+
+import json
+
+import pytest
+
+from sherlearn.cli import main
+
+
+def test_help_lists_the_workflow(capsys) -> None:
+    with pytest.raises(SystemExit) as ex:
+        main(["--help"])
+    assert ex.value.code == 0
+    out = capsys.readouterr().out
+    for word in ("record", "train", "eval", "demo"):
+        assert word in out
+
+
+def test_demo_runs_the_scripted_surgeon(tmp_path, capsys) -> None:
+    assert main(["demo", "--episodes", "1", "--output", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "summary.json").read_text())
+    assert rows[0]["success"] is True and rows[0]["right_max_mN"] < 120.0
+    assert (tmp_path / "forces.png").stat().st_size > 1000
+    assert "1/1 trials completed" in capsys.readouterr().out
+
+
+def test_bad_input_is_a_one_line_error(capsys) -> None:
+    assert main(["demo", "--episodes", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--episodes" in err[0]
