@@ -28,3 +28,8 @@ def test_bad_input_is_a_one_line_error(capsys) -> None:
     assert main(["demo", "--episodes", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--episodes" in err[0]
+
+
+def test_no_subcommand_means_demo_with_its_flags(tmp_path) -> None:
+    assert main(["--episodes", "1", "--output", str(tmp_path)]) == 0
+    assert (tmp_path / "summary.json").exists()
