@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up everything sherlearn needs on a fresh machine, idempotently:
 # a Python 3.12 virtual environment in .venv with sherlearn and its dev tools installed.
-# Optional ROS 1 pieces for the real-robot path are set up by scripts/ros_setup.sh (if present).
+# Then Debian's ROS 1 for the real-robot path (scripts/ros_setup.sh) and Chromium for the HTML
+# report test (scripts/browser_setup.sh); each can be skipped, see those scripts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 find_python() {
@@ -31,3 +32,4 @@ fi
 if [ -f scripts/ros_setup.sh ]; then
   bash scripts/ros_setup.sh
 fi
+bash scripts/browser_setup.sh
