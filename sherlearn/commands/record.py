@@ -31,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--posture", default="sitting", choices=["sitting", "standing"],
                    help="operator posture (default sitting)")
     p.add_argument("--operator", default="scripted",
-                   help="operator name, or package.module:factory (default scripted)")
+                   help="scripted (default), simulated (the simulated surgeon of --mode and "
+                   "--posture), another registered name, or package.module:factory")
     p.add_argument("--resume", action="store_true",
                    help="append to the dataset at --root (fps, features, robot type must match)")
     p.add_argument("--episode-time-s", type=float, default=60.0,

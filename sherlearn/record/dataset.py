@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
 from sherlearn.features import lerobot_features
@@ -231,8 +232,8 @@ def recover(root: str | Path) -> list[str]:
         if d.is_dir():
             shutil.rmtree(d)
             done.append(f"removed {d.name}/")
-    for d in _TRACKED_DIRS:  # empty chunk folders left by removed files
-        base = root / d
+    for sub_dir in _TRACKED_DIRS:  # empty chunk folders left by removed files
+        base = root / sub_dir
         if base.is_dir():
             for sub in sorted(base.rglob("*"), reverse=True):
                 if sub.is_dir() and not any(sub.iterdir()):
@@ -354,11 +355,11 @@ def _skip_embed_images(enabled: bool) -> Iterator[None]:
     if original is None or getattr(original, "__name__", "") != "embed_images":
         yield
         return
-    dataset_writer.embed_images = lambda ds: ds  # type: ignore[attr-defined]
+    dataset_writer.embed_images = lambda ds: ds
     try:
         yield
     finally:
-        dataset_writer.embed_images = original  # type: ignore[attr-defined]
+        dataset_writer.embed_images = original
 
 
 # ---------------------------------------------------------------------------- writer
@@ -373,10 +374,13 @@ class EpisodeWriter:
         checkpoint_every: finalize and commit after every N saved episodes (1: every saved
             episode survives a SIGKILL; larger: faster, a kill loses up to N-1 saved episodes).
         fast_save: skip lerobot's ``embed_images`` for datasets without images (see module doc).
+        prefetch: after each commit, start reopening the dataset in the background (see
+            :meth:`prepare_next`, which a caller can also invoke when it knows more episodes
+            follow).
     """
 
     def __init__(self, root: Path, repo_id: str, ds: LeRobotDataset, side: dict[str, Any],
-                 checkpoint_every: int, fast_save: bool) -> None:
+                 checkpoint_every: int, fast_save: bool, prefetch: bool = False) -> None:
         if checkpoint_every < 1:
             raise DatasetError("checkpoint_every must be >= 1")
         self.root = root
@@ -393,6 +397,10 @@ class EpisodeWriter:
         self.features = {k: v for k, v in feats.items() if k not in _LEROBOT_DEFAULT_KEYS}
         self.fps = int(ds.meta.fps)
         self.recovered: list[str] = []
+        self._next: tuple[threading.Thread, dict[str, Any]] | None = None
+        self._prefetch_enabled = prefetch
+        self._held: list[dict[str, Any]] = []  # frames added while the dataset reopens
+        self._all_features = dict(feats)
 
     # -------------------------------------------------------------- constructors
     @classmethod
@@ -400,7 +408,7 @@ class EpisodeWriter:
                robot_type: str = DEFAULT_ROBOT_TYPE, use_video: bool = False, *,
                features: dict[str, dict[str, Any]] | None = None,
                video_size: tuple[int, int] = (480, 480), checkpoint_every: int = 1,
-               fast_save: bool = True) -> EpisodeWriter:
+               fast_save: bool = True, prefetch: bool = False) -> EpisodeWriter:
         """A new, empty dataset at ``root`` (which must not exist, or be an empty folder)."""
         root = Path(root)
         if root.exists() and (not root.is_dir() or any(root.iterdir())):
@@ -418,7 +426,7 @@ class EpisodeWriter:
                                    robot_type=robot_type, use_videos=use_video)
         side: dict[str, Any] = {"format": SIDECAR_FORMAT, "repo_id": repo_id,
                                 "conditions": {}, "commit": {}}
-        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save)
+        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
         writer._commit()
         return writer
 
@@ -426,7 +434,8 @@ class EpisodeWriter:
     def resume(cls, root: str | Path, repo_id: str = DEFAULT_REPO_ID, fps: int = 100,
                robot_type: str = DEFAULT_ROBOT_TYPE,
                features: dict[str, dict[str, Any]] | None = None, *,
-               checkpoint_every: int = 1, fast_save: bool = True) -> EpisodeWriter:
+               checkpoint_every: int = 1, fast_save: bool = True,
+               prefetch: bool = False) -> EpisodeWriter:
         """Append to the dataset at ``root``, after checking fps, features and robot type.
 
         A dataset interrupted while saving is first rolled back to its last commit
@@ -459,7 +468,7 @@ class EpisodeWriter:
             ds = LeRobotDataset.resume(repo_id, root=root)
         except Exception as err:  # noqa: BLE001
             raise DatasetError(f"cannot resume {root}: {type(err).__name__}: {err}") from None
-        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save)
+        writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
         writer.recovered = recovered
         if not side["commit"]:
             writer._commit()
@@ -479,19 +488,74 @@ class EpisodeWriter:
         if self._finalized:
             raise DatasetError("this EpisodeWriter was finalized; resume to write more")
         if self._ds is None:
-            from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-            self._ds = LeRobotDataset.resume(self.repo_id, root=self.root)
+            self._ds = self._reopened()
+        if self._held:
+            held, self._held = self._held, []
+            start = self._frames - len(held)
+            for i, fr in enumerate(held):
+                self._add(self._ds, fr, start + i)
         return self._ds
 
-    def add_frame(self, frame: Mapping[str, np.ndarray], task: str) -> None:
+    def _prefetch(self) -> None:
+        """Reopen the dataset (``LeRobotDataset.resume``, ~0.3-1 s of metadata loading) in a
+        background thread while the next episode starts; :meth:`_open` waits for it."""
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        box: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                box["ds"] = LeRobotDataset.resume(self.repo_id, root=self.root)
+            except BaseException as err:  # noqa: BLE001 - re-raised in _reopened
+                box["err"] = err
+
+        thread = threading.Thread(target=work, name="sherlearn-reopen", daemon=True)
+        thread.start()
+        self._next = (thread, box)
+
+    def _reopened(self) -> LeRobotDataset:
+        if self._next is None:
+            self._prefetch()
+        assert self._next is not None
+        thread, box = self._next
+        self._next = None
+        thread.join()
+        if "err" in box:
+            err = box["err"]
+            raise DatasetError(f"cannot reopen {self.root}: {type(err).__name__}: {err}")
+        return box["ds"]
+
+    def prepare_next(self) -> None:
+        """Start reopening the dataset in the background (``LeRobotDataset.resume`` loads the
+        episode metadata: ~0.3-1 s, more as the dataset grows). Frames added meanwhile are
+        checked, held in memory and handed to lerobot once it is open. Without this call the
+        first :meth:`add_frame` after a commit reopens it in the foreground."""
+        if self._ds is None and self._next is None and not self._finalized:
+            self._prefetch()
+
+    def add_frame(self, frame: Mapping[str, NDArray[Any]], task: str) -> None:
         """Append one frame (every feature key, float32; images HWC uint8) to the episode."""
+        if self._ds is None and self._next is not None and self._next[0].is_alive():
+            from lerobot.datasets.feature_utils import validate_frame
+
+            held = {**frame, "task": task}
+            try:
+                validate_frame(held, self._all_features)
+            except (ValueError, KeyError, TypeError) as err:
+                raise DatasetError(f"frame {self._frames} does not fit the dataset: "
+                                   f"{err}") from None
+            self._held.append(held)
+            self._frames += 1
+            return
         ds = self._open()
-        try:
-            ds.add_frame({**frame, "task": task})
-        except (ValueError, KeyError, TypeError) as err:
-            raise DatasetError(f"frame {self._frames} does not fit the dataset: {err}") from None
+        self._add(ds, {**frame, "task": task}, self._frames)
         self._frames += 1
+
+    def _add(self, ds: LeRobotDataset, frame: dict[str, Any], index: int) -> None:
+        try:
+            ds.add_frame(frame)
+        except (ValueError, KeyError, TypeError) as err:
+            raise DatasetError(f"frame {index} does not fit the dataset: {err}") from None
 
     def save_episode(self, condition: Mapping[str, Any]) -> int:
         """Save the current episode with its condition; returns its episode index."""
@@ -512,7 +576,8 @@ class EpisodeWriter:
     def discard_episode(self) -> int:
         """Drop the frames of the current episode; returns how many were dropped."""
         n = self._frames
-        if self._ds is not None and n:
+        self._held = []
+        if self._ds is not None and self._ds.has_pending_frames():
             self._ds.clear_episode_buffer()
         self._frames = 0
         return n
@@ -523,11 +588,14 @@ class EpisodeWriter:
             return
         with _defer_sigint():
             self.discard_episode()
-            self._checkpoint()
+            if self._next is not None:  # a prefetched writer holds no episode: close it
+                with contextlib.suppress(DatasetError):
+                    self._reopened().finalize()
+            self._checkpoint(reopen=False)
         self._finalized = True
 
     # -------------------------------------------------------------- commit
-    def _checkpoint(self) -> None:
+    def _checkpoint(self, reopen: bool = True) -> None:
         if self._ds is not None:
             self._ds.finalize()
             self._ds = None
@@ -535,6 +603,8 @@ class EpisodeWriter:
             self._side["conditions"].update({str(k): v for k, v in self._pending.items()})
             self._pending = {}
             self._commit()
+        if reopen and self._prefetch_enabled:
+            self._prefetch()
 
     def _commit(self) -> None:
         info = _info(self.root)

@@ -46,6 +46,7 @@ from sherlearn.features import (
 )
 
 LOG_FORMAT = "sherlearn.session/1"
+_MAGIC = b"\x89MCAP0\r\n"
 _NUM = {"type": ["number", "null"]}
 _TICK_FIELDS = {
     "attempt": {"type": "integer", "description": "attempt number in the session"},
@@ -187,7 +188,7 @@ class SessionLog:
         t_ns = self._attempt_t0 + (tick + 1) * self.dt_ns
         self._clock_ns = max(self._clock_ns, t_ns)
         self._ticks = tick + 1
-        head = {"attempt": self._attempt, "tick": tick, "time_s": float(time_s)}
+        head: dict[str, Any] = {"attempt": self._attempt, "tick": tick, "time_s": float(time_s)}
         obs = dict(head)
         for f in OBSERVATION_FEATURES:
             obs[f.key.removeprefix("observation.")] = _named(f, frame[f.key])
@@ -224,7 +225,7 @@ class SessionLog:
         if self._closed:
             return
         self._closed = True
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]
         self._fh.close()
 
     def __enter__(self) -> SessionLog:
@@ -288,6 +289,16 @@ def read_session(path: str | Path, salvage: bool = False
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"no MCAP log at {path}")
+    size = path.stat().st_size
+    with open(path, "rb") as probe:
+        head = probe.read(len(_MAGIC))
+        probe.seek(max(0, size - len(_MAGIC)))
+        tail = probe.read(len(_MAGIC))
+    if head != _MAGIC:
+        raise DatasetError(f"{path} is not a readable MCAP file (no MCAP magic at the start)")
+    if tail != _MAGIC and not salvage:
+        raise DatasetError(f"{path} is truncated (no MCAP footer: the session did not end "
+                           "cleanly); pass --salvage to convert the episodes it holds")
     fh = open(path, "rb")  # noqa: SIM115 - closed by the generator
     try:
         if not salvage:

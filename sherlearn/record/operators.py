@@ -42,12 +42,14 @@ class OperatorSpec:
     Attributes:
         mode: ``bmat`` (bimanual teleoperation) or ``bmac`` (bimanual cooperative).
         posture: ``sitting`` or ``standing``.
-        seed: the session's first seed (per-episode seeds are passed to ``reset``).
+        seed: the session's first seed (it seeds the operator itself).
+        control_dt_s: the control period of the robot pair [s].
     """
 
     mode: str = "bmat"
     posture: str = "sitting"
     seed: int = 0
+    control_dt_s: float = 0.01
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -84,7 +86,16 @@ def _scripted(spec: OperatorSpec) -> Any:
     return ScriptedSurgeon()
 
 
+def _simulated(spec: OperatorSpec) -> Any:
+    """The simulated surgeon of sherlearn.teleop (BMAT devices or BMAC handles, posture)."""
+    from sherlearn.teleop.operators import make_operator as make_simulated
+
+    return make_simulated(spec.mode, spec.posture, seed=spec.seed,
+                          control_dt_s=spec.control_dt_s)
+
+
 register_operator("scripted", _scripted)
+register_operator("simulated", _simulated)
 
 
 def _load_plugins() -> None:

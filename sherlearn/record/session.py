@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
 from sherlearn.record.dataset import (
@@ -48,7 +49,9 @@ class RecordConfig:
         episodes: episodes to save in this session.
         fps: dataset frame rate; must divide the control rate (100 Hz) exactly.
         seed: seed of dataset episode 0; episode i uses ``seed + i`` (a re-record reuses it).
-        safety, mode, posture, operator: the condition, recorded with each episode.
+        safety, mode, posture, operator: the condition, recorded with each episode
+            (operator: a name of sherlearn.record.operators, e.g. ``scripted`` or
+            ``simulated``, or ``package.module:factory``).
         episode_time_s: longest episode (the trial's time limit) [s].
         reset_time_s: pause between episodes [s] (right arrow skips it).
         video: record ``observation.images.microscope`` (offscreen, MUJOCO_GL=egl).
@@ -172,7 +175,7 @@ def make_env(cfg: RecordConfig) -> Any:
     return gym.make("sherlearn/VesselFollowing-v0", **kwargs).unwrapped
 
 
-def _render(env: Any) -> np.ndarray:
+def _render(env: Any) -> NDArray[np.uint8]:
     try:
         img = env.render()
     except Exception as err:  # noqa: BLE001 - GL context errors vary by platform
@@ -211,12 +214,13 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
         log = SessionLog(result.log_path, dt, {
             "dataset_fps": cfg.fps, "repo_id": cfg.repo_id, "robot_type": cfg.robot_type,
             "dataset_root": str(cfg.root), "features": dataset_features()})
-    operator = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed))
+    operator = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed, dt))
     before_step = getattr(operator, "before_step", None)
     if controls.listening:
         print("keys: right arrow = end episode (save), left arrow = re-record, esc = stop",
               file=out)
     in_episode = False
+    attempt = -1  # attempts this session (saved, re-recorded or interrupted)
     try:
         while len(result.saved) < cfg.episodes and not controls.events["stop_recording"]:
             index = writer.num_episodes
@@ -231,9 +235,10 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
                     "task": task, "vessel_order": list(info["vessel_order"]),
                     "source": "sherlearn record",
                     "recorded_utc": datetime.now(UTC).isoformat(timespec="seconds")}
-            attempt = log.start_attempt(task, cond) if log else 0
-            if log:
-                cond["log"] = {"file": result.log_path.name, "attempt": attempt}
+            attempt += 1
+            if log is not None and result.log_path is not None:
+                log.start_attempt(task, cond)
+                cond["log"] = {"file": result.log_path.name, "attempt": log.attempt}
             in_episode = True
             image = _render(env) if cfg.video else None
             peak = [0.0, 0.0]
@@ -242,7 +247,7 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
             tick = 0
             for tick, (o, action, step_info) in enumerate(iterate(env, operator, obs,
                                                                    before_step)):
-                frame = make_frame(o, action, step_info["safety"])
+                frame: dict[str, Any] = make_frame(o, action, step_info["safety"])
                 if log:
                     log.log_tick(frame, tick, tick * dt)
                 if tick % stride == 0:
@@ -266,6 +271,7 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
             if controls.events["rerecord_episode"]:
                 writer.discard_episode()
                 in_episode = False
+                writer.prepare_next()
                 if log:
                     log.end_attempt(None, "re-record")
                 result.discarded += 1
@@ -292,6 +298,8 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
             if stop:
                 result.stopped = True
                 break
+            if len(result.saved) < cfg.episodes:
+                writer.prepare_next()  # reopen the dataset while the next episode starts
             if cfg.reset_time_s > 0 and len(result.saved) < cfg.episodes:
                 _reset_phase(cfg.reset_time_s, controls, out)
     except BaseException as err:

@@ -1,0 +1,231 @@
+"""EpisodeWriter over lerobot's LeRobotDataset: round trip, conditions, resume, crash recovery,
+clear errors for missing / corrupt / truncated datasets. Synthetic frames, no simulation."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+from sherlearn.errors import DatasetError  # noqa: E402
+from sherlearn.features import FEATURES  # noqa: E402
+from sherlearn.record import (  # noqa: E402
+    EpisodeWriter,
+    check_dataset,
+    dataset_features,
+    load_dataset,
+    read_conditions,
+    recover,
+)
+
+REPO = "sherlearn/test"
+
+
+def frames(n: int, seed: int = 0) -> list[dict[str, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    return [{f.key: rng.standard_normal(f.dim).astype(np.float32) for f in FEATURES}
+            for _ in range(n)]
+
+
+def write(root: Path, lengths: list[int], resume: bool = False, **kw: object) -> EpisodeWriter:
+    w = (EpisodeWriter.resume(root, REPO, **kw) if resume
+         else EpisodeWriter.create(root, REPO, **kw))
+    start = w.num_episodes
+    for i, n in enumerate(lengths):
+        for fr in frames(n, seed=start + i):
+            w.add_frame(fr, f"task {(start + i) % 2}")
+        assert w.save_episode({"seed": start + i, "mode": "bmat"}) == start + i
+    w.finalize()
+    return w
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("ds") / "three"
+    write(root, [30, 20, 25])
+    return root
+
+
+def test_round_trip_loads_with_plain_lerobot(three: Path) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset(REPO, root=three)
+    assert ds.num_episodes == 3 and len(ds) == 75 and ds.fps == 100
+    assert ds.meta.robot_type == "sher_pair"
+    hf = ds.hf_dataset.with_format("numpy")
+    ep = np.asarray(hf["episode_index"])
+    assert list(np.unique(ep)) == [0, 1, 2]
+    want = frames(20, seed=1)
+    got = np.stack(hf["observation.sclera_force"])[ep == 1]
+    np.testing.assert_array_equal(got, np.stack([f["observation.sclera_force"] for f in want]))
+    assert ds[30]["task"] == "task 1"
+
+
+def test_conditions_recoverable(three: Path) -> None:
+    conds = read_conditions(three)
+    assert sorted(conds) == [0, 1, 2]
+    assert conds[2] == {"seed": 2, "mode": "bmat"}
+
+
+def test_load_dataset_dataloader_with_action_chunks(three: Path) -> None:
+    import torch
+
+    ds = load_dataset(three, delta_timestamps={"action": [i / 100 for i in range(5)]})
+    batch = next(iter(torch.utils.data.DataLoader(ds, batch_size=16, shuffle=False)))
+    assert batch["action"].shape == (16, 5, 12)
+    assert batch["action_is_pad"].shape == (16, 5)
+
+
+def test_resume_is_contiguous_and_discard_drops(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    write(root, [10])
+    w = EpisodeWriter.resume(root, REPO)
+    assert w.num_episodes == 1
+    for fr in frames(7):
+        w.add_frame(fr, "dropped")
+    assert w.discard_episode() == 7
+    for fr in frames(12, seed=5):
+        w.add_frame(fr, "kept")
+    assert w.save_episode({"seed": 5}) == 1
+    w.finalize()
+    ds = load_dataset(root)
+    assert ds.num_episodes == 2 and len(ds) == 22
+    assert sorted(set(np.asarray(ds.hf_dataset.with_format("numpy")["episode_index"]))) == [0, 1]
+    assert read_conditions(root)[1] == {"seed": 5}
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"fps": 50}, "fps: dataset 100, asked 50"),
+    ({"robot_type": "other"}, "robot type"),
+    ({"features": dataset_features(use_video=True, video_size=(8, 8))},
+     "not in the dataset: observation.images.microscope"),
+])
+def test_resume_refuses_mismatch(three: Path, kwargs: dict, needle: str) -> None:
+    with pytest.raises(DatasetError, match="cannot resume") as err:
+        EpisodeWriter.resume(three, REPO, **kwargs)
+    assert needle in str(err.value)
+
+
+def test_resume_refuses_other_shape(three: Path) -> None:
+    feats = dataset_features()
+    feats["observation.sclera_force"] = {**feats["observation.sclera_force"], "shape": (6,)}
+    with pytest.raises(DatasetError, match=r"observation.sclera_force shape: dataset \(4,\)"):
+        EpisodeWriter.resume(three, REPO, features=feats)
+
+
+def test_create_refuses_existing(three: Path) -> None:
+    with pytest.raises(DatasetError, match="already exists; pass --resume"):
+        EpisodeWriter.create(three, REPO)
+
+
+def test_bad_frame_is_a_dataset_error(tmp_path: Path) -> None:
+    w = EpisodeWriter.create(tmp_path / "ds", REPO)
+    fr = frames(1)[0]
+    fr["observation.sclera_force"] = np.zeros(3, np.float32)
+    with pytest.raises(DatasetError, match="does not fit the dataset"):
+        w.add_frame(fr, "t")
+    with pytest.raises(DatasetError, match="empty episode"):
+        w.save_episode({})
+    w.finalize()
+
+
+def test_interrupted_save_is_refused_then_rolled_back(tmp_path: Path) -> None:
+    """A kill inside lerobot's save (info.json rewritten, parquet not closed) is recovered."""
+    root = tmp_path / "ds"
+    write(root, [10, 10])
+    w = EpisodeWriter.resume(root, REPO)
+    for fr in frames(10, seed=9):
+        w.add_frame(fr, "t")
+    w._open().save_episode()  # lerobot writes; our commit never happens (as if killed here)
+    w._ds.writer.close_writer()  # release the file handle; the commit still lacks it
+    with pytest.raises(DatasetError, match="interrupted while saving episode 2"):
+        check_dataset(root)
+    with pytest.raises(DatasetError, match="record --resume"):
+        load_dataset(root)
+    done = recover(root)
+    assert any("info.json" in d for d in done)
+    assert load_dataset(root).num_episodes == 2
+    write(root, [5], resume=True)
+    ds = load_dataset(root)
+    assert ds.num_episodes == 3 and len(ds) == 25
+    assert sorted(read_conditions(root)) == [0, 1, 2]
+
+
+def test_missing_and_corrupt_datasets_are_clear_errors(three: Path, tmp_path: Path) -> None:
+    import shutil
+
+    with pytest.raises(DatasetError, match="does not exist"):
+        load_dataset(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DatasetError, match="meta/info.json is missing"):
+        load_dataset(tmp_path / "empty")
+
+    bad = tmp_path / "bad_info"
+    shutil.copytree(three, bad)
+    (bad / "meta/info.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="corrupt"):
+        load_dataset(bad)
+
+    trunc = tmp_path / "truncated"
+    shutil.copytree(three, trunc)
+    data = sorted((trunc / "data").rglob("*.parquet"))[-1]
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    (trunc / "meta/sherlearn.json").unlink()  # a foreign dataset: no commit to compare with
+    with pytest.raises(DatasetError, match="corrupt or truncated"):
+        load_dataset(trunc)
+
+    side = tmp_path / "bad_sidecar"
+    shutil.copytree(three, side)
+    (side / "meta/sherlearn.json").write_text("[")
+    with pytest.raises(DatasetError, match="sherlearn.json is corrupt"):
+        read_conditions(side)
+
+
+def test_fast_save_writes_the_same_table_as_lerobot(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    tables = []
+    for fast in (True, False):
+        root = tmp_path / f"fast{fast}"
+        write(root, [40], fast_save=fast)
+        (path,) = (root / "data").rglob("*.parquet")
+        tables.append(pq.read_table(path))
+    assert tables[0].equals(tables[1])
+    # the schema metadata differ only by the random fingerprint ``datasets.map`` adds
+    metas = [json.loads(t.schema.metadata[b"huggingface"]) for t in tables]
+    metas[1].pop("fingerprint", None)
+    assert metas[0] == metas[1]
+
+
+def test_sidecar_is_json_with_conditions(three: Path) -> None:
+    side = json.loads((three / "meta/sherlearn.json").read_text())
+    assert side["commit"]["total_episodes"] == 3
+    assert set(side["conditions"]) == {"0", "1", "2"}
+
+
+def test_prepare_next_holds_frames_while_reopening(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    w = EpisodeWriter.create(root, REPO)
+    for fr in frames(5):
+        w.add_frame(fr, "a")
+    w.save_episode({"seed": 0})
+    w.prepare_next()  # reopens in the background; these frames are held, then handed over
+    second = frames(40, seed=1)
+    for fr in second:
+        w.add_frame(fr, "b")
+    bad = {**second[0], "observation.pedal": np.zeros(3, np.float32)}
+    with pytest.raises(DatasetError, match="frame 40 does not fit"):
+        w.add_frame(bad, "b")
+    assert w.save_episode({"seed": 1}) == 1
+    w.prepare_next()
+    w.add_frame(second[0], "c")  # dropped by finalize, as an unsaved episode is
+    w.finalize()
+    hf = load_dataset(root).hf_dataset.with_format("numpy")
+    got = np.stack(hf["observation.state"])[np.asarray(hf["episode_index"]) == 1]
+    np.testing.assert_array_equal(got, np.stack([f["observation.state"] for f in second]))
+    assert load_dataset(root).num_episodes == 2
