@@ -1,7 +1,10 @@
 """``sherlearn train``: a policy from a recorded dataset (bc, act, diffusion) or the env (sac, ppo).
 
-Distributed: ``accelerate launch --num_processes N [--cpu] -m sherlearn.cli train ...`` runs the
-same training in N processes (data parallel); no accelerate config file is needed.
+Distributed: ``accelerate launch --multi_gpu --num_processes N --num_machines 1 --mixed_precision no
+--dynamo_backend no -m sherlearn.cli train ...`` runs the same training in N processes (data
+parallel, torch DDP; gloo on a CPU-only machine, where ``--multi_gpu`` just selects accelerate's
+torchrun launcher); no accelerate config file is needed. ``torchrun --nproc_per_node N -m
+sherlearn.cli train ...`` works too.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "environment behind the safety layer (the shield), optionally warm-started from a "
         "dataset. The checkpoint (config.json + model.safetensors) goes to --output and loads "
         "with `sherlearn eval --policy OUTPUT`. Run across processes with `accelerate launch "
-        "--num_processes N [--cpu] -m sherlearn.cli train ...`.",
+        "--multi_gpu --num_processes N --num_machines 1 --mixed_precision no --dynamo_backend no "
+        "-m sherlearn.cli train ...` (CPU-only machines too).",
     )
     p.add_argument("--dataset", type=Path, help="LeRobot dataset folder (required for "
                    "bc/act/diffusion; optional warm start for sac/ppo)")
@@ -37,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--batch-size", type=int, default=None,
                    help="batch per process (default bc 256, act/diffusion 64, sac 256)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (per-policy default)")
+    p.add_argument("--schedule", default="cosine", choices=["cosine", "constant"],
+                   help="learning rate after a 100-step warm-up: cosine decay to 10%% over --steps "
+                   "(default; --resume to a new --steps re-shapes what is left) or constant")
     p.add_argument("--chunk", type=int, default=None,
                    help="actions predicted per observation (bc default 1; act default 20; "
                    "diffusion horizon default 16)")
@@ -56,20 +63,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--warm-start-steps", type=int, default=2000,
                    help="sac/ppo with --dataset: supervised steps on the demonstrations before RL")
     p.add_argument("--threads", type=int, default=None,
-                   help="torch CPU threads per process (default: 2, or 1 under accelerate)")
+                   help="torch CPU threads per process (default 1: on a shared CPU more threads spin)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from sherlearn.errors import ConfigError
-
     import torch
+
+    from sherlearn.errors import ConfigError
 
     if args.steps is not None and args.steps < 1:
         raise ConfigError("--steps must be >= 1")
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    torch.set_num_threads(args.threads or (1 if world > 1 else 2))
+    torch.set_num_threads(args.threads or 1)
     if args.policy in SUPERVISED:
         if args.dataset is None:
             raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset "
@@ -81,5 +87,6 @@ def run(args: argparse.Namespace) -> int:
         from sherlearn.policies.rl import train_rl
 
         res = train_rl(args)
-    print(res.summary())
+    if os.environ.get("RANK", "0") == "0":  # under accelerate launch, the main process only
+        print(res.summary())
     return 0

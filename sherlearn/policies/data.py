@@ -94,12 +94,17 @@ def open_dataset(root: str | Path, repo_id: str | None = None) -> Any:
     if not info.is_file():
         raise DatasetError(f"{root} is not a LeRobot dataset (no meta/info.json); record one with "
                            f"`sherlearn record --episodes N --root {root}`")
+    try:  # the recorder's loader checks the dataset's integrity first
+        from sherlearn.record import load_dataset
+    except ImportError:
+        load_dataset = None
+    if load_dataset is not None:
+        return load_dataset(root, repo_id)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    repo = repo_id or _repo_id_of(root)
     try:
-        return LeRobotDataset(repo, root=root)
+        return LeRobotDataset(repo_id or _repo_id_of(root), root=root)
     except Exception as err:  # lerobot raises many kinds; say which dataset and why
         raise DatasetError(f"cannot load the LeRobot dataset at {root}: {err}") from err
 

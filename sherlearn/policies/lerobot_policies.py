@@ -10,7 +10,7 @@ lerobot's models and losses are used unchanged (``ACTPolicy.forward``: L1 + KL o
 run time. The normalisation is ours (:class:`~sherlearn.policies.checkpoint.Normalizer`, the
 dataset's lerobot stats, in the lerobot modes: MEAN_STD for ACT, MIN_MAX for diffusion's state
 and action) so that it is stored in the same safetensors file as every other policy kind.
-Defaults are sized for CPU (dim_model 256, 2 encoder layers; diffusion down_dims 64-128-256).
+Defaults are sized for CPU (dim_model 128, 2 encoder layers, chunk 20 run 10 at a time; diffusion down_dims 64-128-256).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ ENV_STATE = "observation.environment_state"  # lerobot's key for the sclera forc
 
 # lerobot config overrides, per kind (CPU-sized; no pretrained backbone: nothing downloads)
 ACT_DEFAULTS: dict[str, Any] = {
-    "chunk_size": 20, "n_action_steps": 10, "dim_model": 256, "n_heads": 8,
-    "dim_feedforward": 1024, "n_encoder_layers": 2, "n_decoder_layers": 1,
+    "chunk_size": 20, "n_action_steps": 10, "dim_model": 128, "n_heads": 4,
+    "dim_feedforward": 512, "n_encoder_layers": 2, "n_decoder_layers": 1,
     "n_vae_encoder_layers": 2, "latent_dim": 32, "dropout": 0.1, "kl_weight": 10.0,
     "pretrained_backbone_weights": None,
 }

@@ -134,7 +134,8 @@ def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: Featur
                               "sherlearn, or evaluate in the environment it was trained for)")
 
 
-def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None = None) -> Policy:
+def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None = None, *,
+                threads: int | None = 1) -> Policy:
     """Load any sherlearn policy checkpoint folder for acting.
 
     Args:
@@ -142,6 +143,8 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
         expect_features: the environment's observation features: a ``gym.spaces.Dict``
             (``env.observation_space``), or a mapping key -> shape / FeatureSpec. ``None``
             checks against sherlearn's data contract (:mod:`sherlearn.features`).
+        threads: torch CPU threads for this process (batch-1 inference: 1 is fastest, and
+            eval's worker processes would otherwise oversubscribe the cores); None: leave as is.
 
     Returns:
         A :class:`Policy`: ``policy(obs_dict) -> np.ndarray (12,) float32``, the nominal twist
@@ -168,6 +171,10 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
     check_features(folder, inputs, action, expect_features)
     builder: Callable[[dict[str, Any]], tuple[Any, Callable[[], Any]]] = \
         importlib.import_module(KINDS[kind]).build
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
     module, make_actor = builder(config)
     ckpt.load_weights(folder, module)
     return Policy(kind, make_actor(), inputs, action, config, folder)

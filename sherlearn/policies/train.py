@@ -13,7 +13,7 @@ from sherlearn.policies.training import TrainConfig, TrainResult, fit, seed_ever
 
 DEFAULTS: dict[str, dict[str, Any]] = {
     "bc": {"steps": 5000, "batch_size": 256, "lr": 1e-3},
-    "act": {"steps": 3000, "batch_size": 64, "lr": 1e-4},
+    "act": {"steps": 3000, "batch_size": 32, "lr": 1e-4},
     "diffusion": {"steps": 3000, "batch_size": 64, "lr": 1e-4},
 }
 
@@ -47,7 +47,7 @@ def train_supervised(args: Any) -> SupervisedReport:
                               f"not {kind!r}")
     cfg = TrainConfig(steps=args.steps or d["steps"], batch_size=args.batch_size or d["batch_size"],
                       lr=args.lr or d["lr"], seed=args.seed, save_every=args.save_every,
-                      warmup_steps=min(100, (args.steps or d["steps"]) // 10))
+                      cosine=getattr(args, "schedule", "cosine") == "cosine")
     seed_everything(args.seed)  # the same initial weights in every process
     keys: tuple[str, ...] = (*DEFAULT_INPUTS, ACTION_KEY)
     cols = load_columns(args.dataset, keys)
