@@ -7,7 +7,8 @@
 
 A policy is anything with ``__call__(observation) -> 12-vector`` and optionally ``reset()``
 (and, for an operator that works the handles or the pedals, ``before_step(env)``).
-Policy specs: ``scripted``, ``random``, ``package.module:factory`` or a checkpoint folder;
+Policy specs: ``scripted``, ``random``, ``package.module:factory``, a checkpoint folder, or
+``operator:bmat|bmac:sitting|standing`` (a simulated surgeon of sherlearn.teleop);
 :func:`register_resolver` adds more (a resolver maps a spec to a PolicyFactory or None).
 """
 
@@ -19,6 +20,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,7 +81,8 @@ def _load_policy_fn() -> Callable[..., Any] | None:
         except ImportError:
             continue
         if callable(fn):
-            return fn
+            loader: Callable[..., Any] = fn
+            return loader
     return None
 
 
@@ -93,10 +96,17 @@ def _checkpoint(path: str, seed: int | None = None) -> Any:
             "(sherlearn.policies.load_policy); pass scripted, random or package.module:factory"
         )
     try:
-        return load_policy(Path(path), env_features())
+        policy = load_policy(Path(path), env_features())
     except (ValueError, KeyError, FileNotFoundError, OSError) as err:
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ConfigError(f"cannot load the checkpoint {path}: {msg}") from None
+    import multiprocessing as mp
+
+    if mp.parent_process() is not None and "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)  # one episode per core: no oversubscription
+    return policy
 
 
 OperatorLookup = Callable[..., Any]
@@ -110,7 +120,7 @@ def operator_lookup() -> OperatorLookup | None:
     if OPERATOR_LOOKUPS:
         return OPERATOR_LOOKUPS[0]
     try:
-        from sherlearn.teleop.operators import make_operator  # type: ignore[attr-defined]
+        from sherlearn.teleop.operators import make_operator
     except ImportError:
         return None
     return make_operator
@@ -237,7 +247,7 @@ def resolve_policy(spec: str) -> PolicyFactory:
             return factory
     hint = (f" (no such folder: {spec})" if ("/" in spec or spec.startswith(".")) else "")
     raise ConfigError(f"unknown policy {spec!r}{hint}; pass scripted, random, "
-                      "package.module:factory or a checkpoint folder")
+                      "package.module:factory, a checkpoint folder or operator:MODE:POSTURE")
 
 
 # ---------------------------------------------------------------------------- one episode
@@ -281,6 +291,20 @@ def _env(safety: str, time_limit_s: float, render: bool) -> Any:
     return _ENVS[key]
 
 
+_CACHED: dict[PolicyFactory, Any] = {}
+CACHED_KINDS = ("checkpoint",)
+"""Policies built once per process and reset per episode (loading weights is slow); the
+others are built per episode from its seed."""
+
+
+def _policy(job: EpisodeJob) -> Any:
+    if job.policy.kind not in CACHED_KINDS:
+        return job.policy(seed=job.seed)
+    if job.policy not in _CACHED:
+        _CACHED[job.policy] = job.policy(seed=job.seed)
+    return _CACHED[job.policy]
+
+
 def _stack(frames: list[dict[str, NDArray[np.float32]]]) -> dict[str, NDArray[np.float32]]:
     if not frames:
         return {}
@@ -293,7 +317,7 @@ def run_job(job: EpisodeJob) -> EpisodeResult:
 
     t0 = time.perf_counter()
     env = _env(job.safety, job.time_limit_s, job.video_path is not None)
-    policy = job.policy(seed=job.seed)
+    policy = _policy(job)
     frames: list[dict[str, NDArray[np.float32]]] = []
     images: list[NDArray[np.uint8]] = []
 
@@ -350,8 +374,6 @@ def run_jobs(jobs: Sequence[EpisodeJob], workers: int | None = None,
              progress: bool = True) -> list[EpisodeResult]:
     """Run episodes in parallel over ``workers`` processes (1: in this process), in index
     order. Each job carries its seed, so results do not depend on the worker count."""
-    import multiprocessing as mp
-
     workers = min(workers or default_workers(), len(jobs)) or 1
     bar = _progress(len(jobs), progress)
     results: list[EpisodeResult] = []
@@ -360,17 +382,33 @@ def run_jobs(jobs: Sequence[EpisodeJob], workers: int | None = None,
             results.append(run_job(job))
             bar(results[-1])
     else:
-        # forkserver: workers fork from a clean, single-threaded server that has the simulator
-        # imported (fork from a threaded parent, e.g. after torch, may deadlock)
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["sherlearn.evaluate", "sherlearn.env.vessel_env",
-                                    "sherlearn.rollout"])
-        with ctx.Pool(workers) as pool:
+        with warnings.catch_warnings():
+            # Python 3.12 warns on any fork of a process with threads (numpy's BLAS pool)
+            warnings.filterwarnings("ignore", "This process .* is multi-threaded",
+                                    DeprecationWarning)
+            pool = _pool_context().Pool(workers)
+        with pool:
             for res in pool.imap_unordered(run_job, jobs, chunksize=1):
                 results.append(res)
                 bar(res)
     bar(None)
     return sorted(results, key=lambda r: r.index)
+
+
+def _pool_context() -> Any:
+    """fork unless torch is loaded: fast, and a script needs no ``__main__`` guard (numpy's
+    BLAS threads are fork-safe). After torch has started its thread pools (checkpoint
+    policies), forkserver: workers fork from a clean server with the simulator imported; like
+    spawn, it re-imports a script's ``__main__``, which must then be guarded."""
+    import multiprocessing as mp
+
+    if "torch" not in sys.modules:
+        return mp.get_context("fork")
+    ctx = mp.get_context("forkserver")
+    preload = ["sherlearn.evaluate", "sherlearn.env.vessel_env", "sherlearn.rollout", "torch"]
+    preload += [m for m in ("sherlearn.policies.loader",) if m in sys.modules]
+    ctx.set_forkserver_preload(preload)
+    return ctx
 
 
 def _progress(total: int, enabled: bool) -> Callable[[EpisodeResult | None], None]:
@@ -443,8 +481,8 @@ def write_eval_output(output: Path, results: Sequence[EpisodeResult], condition:
     traces = output / "traces"
     traces.mkdir(exist_ok=True)
     for r in results:
-        np.savez_compressed(traces / f"episode_{r.index:04d}.npz",
-                            **{k.replace(".", "__"): v for k, v in r.trace.items()})
+        arrays: dict[str, Any] = {k.replace(".", "__"): v for k, v in r.trace.items()}
+        np.savez_compressed(traces / f"episode_{r.index:04d}.npz", **arrays)
     paths: list[Path] = []
     if figures:
         from sherlearn.report.figures import force_trace_figure
@@ -468,7 +506,7 @@ def record_results(root: Path, results: Sequence[EpisodeResult], fps: int = 100,
     """Write the rollouts as a LeRobot dataset through sherlearn.record's EpisodeWriter; the
     condition of each episode holds its condition, seed and outcome."""
     try:
-        from sherlearn.record import EpisodeWriter  # type: ignore[attr-defined]
+        from sherlearn.record import EpisodeWriter
     except ImportError as err:
         raise MissingDependencyError(
             f"--record needs sherlearn.record (the recorder), not in this build ({err})"

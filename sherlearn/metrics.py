@@ -83,7 +83,8 @@ class EpisodeMetrics:
     def to_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in asdict(self).items() if k != "arms"}
         out["arms"] = {a: asdict(m) for a, m in self.arms.items()}
-        return jsonable(out)
+        doc: dict[str, Any] = jsonable(out)
+        return doc
 
 
 ARM_METRICS: tuple[str, ...] = tuple(ArmMetrics.__dataclass_fields__)
@@ -130,6 +131,23 @@ def _stat(x: Array, fn: Any) -> float:
     return float(fn(x)) if x.size else math.nan
 
 
+def _norm_rows(a: Array) -> Array:
+    """Row norms over the components that are known (an imported log may lack one, e.g. the
+    tip's F_z); NaN where a row has none."""
+    known = np.isfinite(a)
+    out = np.sqrt(np.sum(np.where(known, a, 0.0) ** 2, axis=1))
+    return np.where(known.any(axis=1), out, np.nan)
+
+
+def _known(arr: Array | None, part: slice | int) -> Array | None:
+    """One arm's part of a column, or None where the data hold none of it (all NaN: an
+    imported log has no safety-layer features, or not this arm)."""
+    if arr is None:
+        return None
+    sub = arr[:, part]
+    return sub if np.isfinite(sub).any() else None
+
+
 def _col(columns: Mapping[str, Any], key: str, width: int) -> Array | None:
     if key not in columns or columns[key] is None:
         return None
@@ -161,22 +179,20 @@ def arm_metrics(columns: Mapping[str, Any], arm: str) -> ArmMetrics:
     nan = math.nan
 
     tip = _col(columns, "observation.tip_force", 6)
-    tip_n = np.linalg.norm(tip[:, 3 * i:3 * i + 3], axis=1) * 1e3 if tip is not None else None
+    tip_n = _norm_rows(tip[:, 3 * i:3 * i + 3]) * 1e3 if tip is not None else None
     wrench = _col(columns, "observation.handle_wrench", 12)
-    hf = np.linalg.norm(wrench[:, 6 * i:6 * i + 3], axis=1) if wrench is not None else None
-    ht = np.linalg.norm(wrench[:, 6 * i + 3:6 * i + 6], axis=1) if wrench is not None else None
-    afc = _col(columns, "safety.afc_active", 4)
-    afc_arm = afc[:, s] if afc is not None else None
-    bar = _col(columns, "safety.barrier_active", 2)
-    bar_arm = bar[:, i] if bar is not None else None
-    fault = _col(columns, "safety.fault", 2)
-    fault_arm = fault[:, i] if fault is not None else None
-    corr = _col(columns, "safety.correction", 2)
+    hf = _norm_rows(wrench[:, 6 * i:6 * i + 3]) if wrench is not None else None
+    ht = _norm_rows(wrench[:, 6 * i + 3:6 * i + 6]) if wrench is not None else None
+    afc_arm = _known(_col(columns, "safety.afc_active", 4), s)
+    bar_arm = _known(_col(columns, "safety.barrier_active", 2), i)
+    fault_arm = _known(_col(columns, "safety.fault", 2), i)
+    corr_arm = _known(_col(columns, "safety.correction", 2), i)
 
     intervened: NDArray[np.bool_] | None = None
-    if afc_arm is not None and bar_arm is not None and fault_arm is not None and corr is not None:
+    if afc_arm is not None and bar_arm is not None and fault_arm is not None and \
+            corr_arm is not None:
         intervened = ((fault_arm != 0) | np.any(afc_arm > 0.5, axis=1) | (bar_arm > 0.5)
-                      | (corr[:, i] > INTERVENTION_CORRECTION))
+                      | (corr_arm > INTERVENTION_CORRECTION))
     return ArmMetrics(
         sclera_force_mean_mN=_stat(f, np.mean),
         sclera_force_max_mN=_stat(f, np.max),
@@ -295,9 +311,9 @@ def _summary(values: Sequence[float | None]) -> dict[str, float | int | None]:
     x = x[np.isfinite(x)]
     if not x.size:
         return {"n": 0, "mean": None, "sd": None, "min": None, "max": None}
-    return jsonable({"n": int(x.size), "mean": float(x.mean()),
-                   "sd": float(x.std(ddof=1)) if x.size > 1 else 0.0,
-                   "min": float(x.min()), "max": float(x.max())})
+    return {"n": int(x.size), "mean": float(x.mean()),
+            "sd": float(x.std(ddof=1)) if x.size > 1 else 0.0,
+            "min": float(x.min()), "max": float(x.max())}
 
 
 def aggregate(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]]) -> dict[str, Any]:
@@ -324,4 +340,5 @@ def aggregate(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]]) -> dict[st
     out["completion_time_success_s"] = _summary(done)
     out["arms"] = {arm: {m: _summary([r["arms"][arm].get(m) for r in rows]) for m in ARM_METRICS}
                    for arm in ARMS}
-    return jsonable(out)
+    doc: dict[str, Any] = jsonable(out)
+    return doc

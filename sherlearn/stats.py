@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 SIGNIFICANCE = 0.05
 """The paper infers significance at p < 0.05."""
@@ -27,9 +28,10 @@ class WelchResult(NamedTuple):
         return bool(self.p < SIGNIFICANCE)
 
 
-def _finite(x: Sequence[float | None]) -> np.ndarray:
+def _finite(x: Sequence[float | None]) -> NDArray[np.float64]:
     a = np.array([math.nan if v is None else v for v in x], dtype=float)
-    return a[np.isfinite(a)]
+    out: NDArray[np.float64] = a[np.isfinite(a)]
+    return out
 
 
 def welch(a: Sequence[float | None], b: Sequence[float | None]) -> WelchResult:

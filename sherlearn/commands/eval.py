@@ -16,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "figures; optionally the rollouts as a LeRobot dataset and microscope videos.",
     )
     p.add_argument("--policy", required=True, metavar="SPEC",
-                   help="scripted, random, package.module:factory, or a checkpoint folder")
+                   help="scripted, random, package.module:factory, a checkpoint folder, or a "
+                   "simulated surgeon operator:bmat|bmac:sitting|standing")
     p.add_argument("--episodes", type=int, default=10, help="number of episodes (default 10)")
     p.add_argument("--output", type=Path, required=True, help="folder for metrics.json")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
@@ -61,13 +62,13 @@ def run(args: argparse.Namespace) -> int:
         ev.record_results(args.record, results)
     m = summary.metrics
     lo, hi = m["success_rate_ci95"]
-    r, l = m["arms"]["right"], m["arms"]["left"]
+    r, left = m["arms"]["right"], m["arms"]["left"]
     print(f"{m['successes']}/{m['episodes']} successful (95% CI {lo:.2f}-{hi:.2f}); "
           f"completion {m['completion_time_s']['mean']:.2f} s; "
           f"max sclera force right {r['sclera_force_max_mN']['max']:.1f} mN, "
-          f"left {l['sclera_force_max_mN']['max']:.1f} mN; "
+          f"left {left['sclera_force_max_mN']['max']:.1f} mN; "
           f"time over 120 mN right {r['pct_time_sclera_over_120mN']['mean']:.2f}%, "
-          f"left {l['pct_time_sclera_over_120mN']['mean']:.2f}%")
+          f"left {left['pct_time_sclera_over_120mN']['mean']:.2f}%")
     print(f"metrics in {args.output / 'metrics.json'}"
           + (f"; dataset in {args.record}" if args.record else ""))
     return 0

@@ -19,12 +19,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="eval output folders or dataset folders")
     p.add_argument("--output", type=Path, required=True, help="folder for the report")
     p.add_argument("--title", default="sherlearn report", help="report title")
+    p.add_argument("--group-by", nargs="+", default=None, metavar="KEY",
+                   help="condition keys that define the groups (default: posture mode policy "
+                   "safety operator condition dataset; an episode's 'label' wins)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from sherlearn.report import report_from_paths
 
-    files = report_from_paths(args.inputs, args.output, title=args.title)
+    files = report_from_paths(args.inputs, args.output, title=args.title,
+                              group_by=args.group_by)
     print(f"report in {files.markdown} and {files.html} ({len(files.figures)} figures)")
     return 0

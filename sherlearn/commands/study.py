@@ -75,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
         policy = ev.PolicyFactory("operator", options=(
             ("mode", mode.lower()), ("posture", posture), ("surgeon_seed", args.seed)),
             label=f"{posture} {mode}")
-        base = args.seed * 100_000 + ci * 10_000
+        # trial seeds depend on the condition, not on which subset runs
+        base = args.seed * 100_000 + CONDITIONS.index((mode, posture)) * 10_000
         for d in range(args.days):
             for t in range(args.trials_per_day):
                 k = d * args.trials_per_day + t

@@ -25,23 +25,33 @@ class ReportFiles:
 
 
 def build_report(episodes: Sequence[ReportEpisode], output: Path,
-                 title: str = "sherlearn report", note: str = "") -> ReportFiles:
-    """Write report.md, report.html (figures embedded), report.json and figures/*.png."""
+                 title: str = "sherlearn report", note: str = "",
+                 group_by: Sequence[str] | None = None) -> ReportFiles:
+    """Write report.md, report.html (figures embedded), report.json and figures/*.png.
+
+    Args:
+        group_by: condition keys that define the groups (default
+            :data:`~sherlearn.report.sources.GROUP_KEYS`).
+    """
     from sherlearn.metrics import jsonable
     from sherlearn.report import figures as figs
     from sherlearn.report import render, tables
 
     if not episodes:
         raise DatasetError("no episodes to report on")
-    groups = tables.group(episodes)
+    groups = tables.group(episodes, group_by)
     summary = tables.summarize(groups)
     pvals = tables.p_values(groups)
     paper = tables.paper_comparison(summary)
     figdir = output / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     bars = figs.bar_charts({c: s.arms for c, s in summary.items()}, figdir / "bars.png")
+    trials = figs.per_trial_figure(
+        {c: {a: tables.values(eps, a, "sclera_force_mean_mN") for a in tables.ARMS}
+         for c, eps in groups.items()}, "mean sclera force [mN]", figdir / "per_trial.png")
     figures = [("Mean and max sclera force and % of time over 120 mN, mean ± SD per condition "
-                "and hand", bars)]
+                "and hand", bars),
+               ("Mean sclera force of each trial, per condition and hand", trials)]
     for label, eps in groups.items():
         trace = _first_trace(eps)
         if trace is None:

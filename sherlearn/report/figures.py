@@ -54,6 +54,7 @@ def bar_charts(summary: Mapping[str, Mapping[str, Mapping[str, tuple[float, floa
             ax.axhline(SCLERA_LIMIT_MN, color="r", ls="--", lw=0.8)
         ax.set_xticks(x, conds, rotation=20, ha="right", fontsize=8)
         ax.set_title(label, fontsize=9)
+        ax.set_ylim(bottom=0.0, top=max(ax.get_ylim()[1], 1.0))
         ax.grid(axis="y", alpha=0.3)
     np.atleast_1d(axes)[0].legend(fontsize=7)
     fig.tight_layout()
@@ -78,8 +79,8 @@ def force_trace_figure(trace: Mapping[str, NDArray[np.floating]], path: Path,
     t = np.asarray(t, dtype=float) if t is not None and len(t) == n else np.arange(n) * 0.01
     fd = trace.get("safety.desired_force")
     act = trace.get("safety.afc_active")
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True)
-    for ax, (arm, hand), j in zip(axes, HANDS, (0, 2), strict=True):
+    fig, axes = plt.subplots(2, 1, figsize=(9.5, 5.2), sharex=True)
+    for ax, (_, hand), j in zip(axes, HANDS, (0, 2), strict=True):
         fx, fy = f[:, j], f[:, j + 1]
         ax.plot(t, fx, lw=0.8, color="tab:blue", label="$F_{sx}$")
         ax.plot(t, fy, lw=0.8, color="tab:green", label="$F_{sy}$")
@@ -97,28 +98,42 @@ def force_trace_figure(trace: Mapping[str, NDArray[np.floating]], path: Path,
         ax.set_ylabel("sclera force [mN]")
         ax.set_title(f"{hand}", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper right", ncol=4)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="center right")
     axes[1].set_xlabel("time [s]")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 0.83, 1.0))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def per_episode_strip(values: Mapping[str, Sequence[float]], metric: str, path: Path) -> Path:
-    """Per-episode values of one metric per condition (the paper's Fig. 7 style)."""
+def per_trial_figure(values: Mapping[str, Mapping[str, Sequence[float | None]]], metric: str,
+                     path: Path) -> Path:
+    """One metric per trial, per condition and hand (the paper's Fig. 7: the mean sclera force
+    of each of the 50 trials).
+
+    Args:
+        values: condition -> arm -> per-trial values (None where unknown).
+    """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3))
-    for k, (cond, vals) in enumerate(values.items()):
-        ax.plot(np.arange(1, len(vals) + 1), vals, marker=".", lw=0.6, label=cond)
-    ax.set_xlabel("trial")
-    ax.set_ylabel(metric)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    from matplotlib.ticker import MaxNLocator
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), sharey=True)
+    for ax, (arm, hand) in zip(axes, HANDS, strict=True):
+        for cond, per_arm in values.items():
+            y = np.array([np.nan if v is None else v for v in per_arm[arm]], dtype=float)
+            ax.plot(np.arange(1, len(y) + 1), y, marker=".", lw=0.6, label=cond)
+        ax.set_xlabel("trial")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(hand, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(metric)
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

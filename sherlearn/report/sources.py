@@ -13,7 +13,7 @@ A dataset episode's metrics are computed here from its columns with
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,9 +32,11 @@ METRIC_COLUMNS = ("timestamp", "observation.sclera_force", "observation.sclera_f
                   "safety.correction")
 OUTCOME_KEYS = frozenset({"seed", "success", "completion_time_s", "pins_touched",
                           "retina_contacts", "tracking_error_mean_um", "tracking_error_max_um"})
-NON_GROUP_KEYS = OUTCOME_KEYS | {"day", "trial", "index", "episode_index", "task", "operator",
-                                 "source_file", "source", "file"}
 PRIMARY_KEYS = ("posture", "mode")
+"""Shown as bare values, in this order: "sitting BMAT" as the paper writes it."""
+GROUP_KEYS = ("posture", "mode", "policy", "safety", "operator", "condition", "dataset")
+"""Condition keys that define a group by default. Others (day, trial, seed, outcomes, an
+imported log's file name, rows and times) describe an episode, not its condition."""
 
 
 @dataclass
@@ -48,20 +50,19 @@ class ReportEpisode:
     load_trace: Callable[[], Mapping[str, NDArray[np.floating]] | None] = field(
         default=lambda: None, repr=False)
 
-    @property
-    def label(self) -> str:
-        return condition_label(self.condition)
+    def label(self, keys: Sequence[str] = GROUP_KEYS) -> str:
+        return condition_label(self.condition, keys)
 
 
-def condition_label(condition: Mapping[str, Any]) -> str:
-    """``label`` if given; else posture and mode as in the paper ("sitting BMAT"), then the
-    other condition keys as ``key=value`` (day, trial, seed and outcomes do not count)."""
+def condition_label(condition: Mapping[str, Any], keys: Sequence[str] = GROUP_KEYS) -> str:
+    """The group of an episode: its ``label`` if it has one; else the values of ``keys``,
+    posture and mode bare as in the paper ("sitting BMAT"), the others as ``key=value``."""
     if condition.get("label"):
         return str(condition["label"])
-    parts = [str(condition[k]) for k in PRIMARY_KEYS if condition.get(k) is not None]
-    parts += [f"{k}={v}" for k, v in sorted(condition.items())
-              if k not in NON_GROUP_KEYS and k not in PRIMARY_KEYS and k != "label"
-              and not isinstance(v, (dict, list))]
+    parts = [str(condition[k]) for k in keys if k in PRIMARY_KEYS and condition.get(k) is not None]
+    parts += [f"{k}={condition[k]}" for k in keys
+              if k not in PRIMARY_KEYS and condition.get(k) is not None
+              and not isinstance(condition[k], (dict, list))]
     return " ".join(parts) or "all"
 
 
@@ -118,7 +119,8 @@ def _npz_loader(p: Path) -> Callable[[], dict[str, NDArray[np.floating]] | None]
 # ---------------------------------------------------------------------------- datasets
 def read_info(root: Path) -> dict[str, Any]:
     try:
-        return json.loads((root / "meta" / "info.json").read_text())
+        info: dict[str, Any] = json.loads((root / "meta" / "info.json").read_text())
+        return info
     except (OSError, json.JSONDecodeError) as err:
         raise DatasetError(f"{root}/meta/info.json cannot be read ({err})") from None
 
@@ -159,7 +161,7 @@ def read_dataset_columns(root: Path, keys: tuple[str, ...] = METRIC_COLUMNS
         col = table.column(k).combine_chunks()
         if isinstance(col.type, (pa.ListType, pa.FixedSizeListType, pa.LargeListType)):
             flat = np.asarray(pc.list_flatten(col).to_numpy(zero_copy_only=False), dtype=float)
-            arr = flat.reshape(table.num_rows, -1)
+            arr: NDArray[np.float64] = flat.reshape(table.num_rows, -1)
         else:
             arr = np.asarray(col.to_numpy(zero_copy_only=False), dtype=float)
         arrays[k] = arr[order]
@@ -174,7 +176,7 @@ def read_episode_conditions(root: Path) -> dict[int, dict[str, Any]]:
     """Conditions per episode: sherlearn.record.read_conditions where the recorder is in this
     build; else an empty mapping (the report groups all the dataset's episodes together)."""
     try:
-        from sherlearn.record import read_conditions  # type: ignore[attr-defined]
+        from sherlearn.record import read_conditions
     except ImportError:
         return {}
     try:
@@ -194,9 +196,8 @@ def load_dataset_episodes(root: Path) -> list[ReportEpisode]:
     eps = []
     for idx, cols in columns.items():
         cond = dict(conds.get(idx, {}))
-        cond.setdefault("source", root.name)
-        if not cond.keys() - NON_GROUP_KEYS:
-            cond["dataset"] = root.name
+        if not any(cond.get(k) is not None for k in ("label", *GROUP_KEYS)):
+            cond["dataset"] = root.name  # no condition recorded: the dataset is the group
         outcome = {k: cond[k] for k in OUTCOME_KEYS if cond.get(k) is not None}
         m = episode_metrics(cols, outcome, dt_s=1.0 / fps if fps else None).to_dict()
         if m.get("seed") is None:

@@ -48,11 +48,13 @@ P_METRICS = (
 Stat = tuple[float, float, int]  # mean, sd, n
 
 
-def group(episodes: Sequence[ReportEpisode]) -> dict[str, list[ReportEpisode]]:
-    """Episodes by condition label, in order of first appearance."""
+def group(episodes: Sequence[ReportEpisode], keys: Sequence[str] | None = None
+          ) -> dict[str, list[ReportEpisode]]:
+    """Episodes by condition label (see :func:`~sherlearn.report.sources.condition_label`),
+    in order of first appearance."""
     out: dict[str, list[ReportEpisode]] = {}
     for e in episodes:
-        out.setdefault(e.label, []).append(e)
+        out.setdefault(e.label(keys) if keys else e.label(), []).append(e)
     return out
 
 
