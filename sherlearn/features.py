@@ -79,8 +79,8 @@ SAFETY_FEATURES: tuple[Feature, ...] = (
             "AFC compliance estimate alpha_i, Eq. (9)"),
     Feature("safety.barrier_active", ("right", "left"), "0/1",
             "the sclera-force barrier constrained the optimizer"),
-    Feature("safety.correction", ("right", "left"), "m/s, rad/s",
-            "norm of applied twist minus nominal twist"),
+    Feature("safety.correction", ("right", "left"), "m/s (weighted)",
+            "|W J (q_dot - q_dot_free)|: applied motion vs the nominal's unconstrained tracking"),
     Feature("safety.fault", ("right", "left"), "code",
             "0 ok; 1 bad command; 2 stale force; 3 solver failure; 4 infeasible"),
 )

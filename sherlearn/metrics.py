@@ -37,7 +37,7 @@ SCLERA_LIMIT_MN = 120.0
 AFC_THRESHOLD_MN = 100.0
 """AFC activation threshold T_s [mN] (paper, Algorithm 1)."""
 INTERVENTION_CORRECTION = 1e-4
-"""|applied - nominal twist| above which a tick counts as an intervention (as ArmReport)."""
+"""safety.correction [m/s, weighted] above which a tick counts as an intervention (ArmReport)."""
 QP_FAULTS = (3, 4)  # safety.fault codes: solver failure, infeasible
 ARM_SLICE = {"right": slice(0, 2), "left": slice(2, 4)}
 ARM_INDEX = {"right": 0, "left": 1}

@@ -139,7 +139,10 @@ class ArmReport:
     desired_force_n: Array  # (2,)
     compliance_m_per_n: Array  # (2,)
     barrier_active: bool
-    correction: float  # |applied twist - nominal twist|
+    correction: float
+    """|W J (q_dot - q_dot_free)| [m/s]: how far the applied motion is from the nominal one's
+    unconstrained least-squares tracking (angular rows weighted as in the QP). Zero when AFC,
+    barrier and limits all leave the command alone; the roll SHER cannot make does not count."""
     qp_status: str
     joint_velocity: Array  # (5,) what was sent
     applied_twist: Array  # (6,) J q_dot
@@ -267,7 +270,11 @@ class ArmSafety:
         applied = jac @ qd
         self._prev_port_rate = (applied[0] - depth * applied[4], applied[1] + depth * applied[3])
         barrier_on = qp.barrier_rows > 0 and bool((qp.G @ qd >= qp.h - 1e-9).any())
-        err = applied - nominal
+        # What the robot would do with the nominal twist and no safety: the same weighted
+        # least squares, unconstrained. The correction is the weighted twist difference.
+        jw = jac * self._weights[:, None]
+        free = np.linalg.solve(qp.P, jw.T @ (self._weights * (self._scaling * nominal)))
+        err = self._weights * (jac @ (qd - free))
         report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on,
                            math.sqrt(float(err @ err)), res.status, qd, applied, desired)
         return qd, report
