@@ -193,7 +193,7 @@ class SimPair:
             self._tip_force_world[arm][:] = 0.0
         self.time_s = 0.0
         self._stamp = -1.0
-        self._noise_buf = np.empty((0, 11))
+        self._noise_buf: Array = np.empty((0, 11))
         self._noise_i = 0
         self._reading = {}
         self._contacts()
@@ -263,7 +263,7 @@ class SimPair:
         if self._noise_i >= self._noise_buf.shape[0]:
             self._noise_buf = self.rng.standard_normal((1024, 11))
             self._noise_i = 0
-        row = self._noise_buf[self._noise_i]
+        row: Array = self._noise_buf[self._noise_i]
         self._noise_i += 1
         return row
 
@@ -284,7 +284,7 @@ class SimPair:
             q = d.qpos[a.qadr]
             qd = d.qvel[a.dadr]
             if fresh:
-                meas = np.empty(5)
+                meas: Array = np.empty(5)
                 meas[:2] = d.qfrc_passive[a.port_d : a.port_d + 2]
                 meas[2:] = rot.T @ self._tip_force_world[arm]
                 meas += self._bias[arm] + sd * z[5 * i : 5 * i + 5]
