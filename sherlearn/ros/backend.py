@@ -37,6 +37,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.env.sim import ArmReading
 from sherlearn.errors import RobotConnectionError, SafetyBypassError
@@ -45,7 +46,7 @@ from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import PairObservation
 from sherlearn.ros import msgs
 from sherlearn.ros.config import ArmTopics, RosPairConfig
-from sherlearn.ros.node import ensure_node, master_pid
+from sherlearn.ros.node import check_master, ensure_node, master_pid
 from sherlearn.ros.watchdog import Watchdog
 from sherlearn.safety import SafeCommand, verify
 
@@ -163,7 +164,7 @@ class RosPair:
         except ValueError:
             pass
 
-    def _publish(self, twists: dict[str, np.ndarray]) -> None:
+    def _publish(self, twists: dict[str, NDArray[np.float64]]) -> None:
         for arm, tw in twists.items():
             topics = self.config.topics[arm]
             for topic, m in msgs.make_command(tw, topics):
@@ -204,9 +205,16 @@ class RosPair:
     def reconnect(self, timeout_s: float | None = None) -> None:
         """After a watchdog trip: wait for fresh readings and a live master, then clear it."""
         timeout_s = self.config.connect_timeout_s if timeout_s is None else timeout_s
+        fault = self.watchdog.fault
         self.watchdog.disarm()
-        master_pid(self.config.master_uri, min(1.0, timeout_s))
-        self.wait_ready(timeout_s, since_s=self._now())
+        try:
+            check_master(self.config.master_uri, timeout_s)
+            self.wait_ready(timeout_s, since_s=self._now())
+        except RobotConnectionError as err:
+            if fault is None:
+                raise
+            raise RobotConnectionError(f"{fault}; zero velocity was published; reconnecting "
+                                       f"failed: {err}") from None
         self.watchdog.clear()
         self._next_s = None
 
@@ -295,7 +303,7 @@ class RosPair:
         for arm in ARMS:
             qd = np.asarray(cmd.joint_velocity[arm], dtype=float)
             reading = obs.arms[arm]
-            tw = np.zeros(6)
+            tw: NDArray[np.float64] = np.zeros(6)
             if qd.shape == (5,) and np.all(np.isfinite(qd)) and np.all(np.isfinite(reading.q)):
                 tw = self.kin[arm].body_jacobian(reading.q) @ qd  # V^b = J_SB q_dot, Eq. (3)
                 rot = reading.tip_pose[:3, :3]
@@ -353,7 +361,10 @@ class RosPair:
         d = np.diff(t) if t.size > 1 else np.zeros(0)
         d = d[d < 5 * self.control_dt_s]
         lat = np.asarray(self._latency)
-        pct = (lambda a, p: float(np.percentile(a, p)) if a.size else math.nan)
+
+        def pct(a: NDArray[np.float64], p: float) -> float:
+            return float(np.percentile(a, p)) if a.size else math.nan
+
         return {
             "commands": float(self.commands_sent),
             "rate_hz": float(1.0 / d.mean()) if d.size else math.nan,

@@ -98,9 +98,12 @@ class ArmTopics:
     def namespaced(self, prefix: str) -> ArmTopics:
         """The same topics under a robot-name namespace (``/SHER20`` + ``/eye_robot/...``)."""
         prefix = prefix.rstrip("/")
-        names = ("pose", "joints", "sclera_force", "tip_force", "linear_cmd", "angular_cmd")
-        return replace(self, **{n: prefix + getattr(self, n) if getattr(self, n) else ""
-                                for n in names})
+        def ns(topic: str) -> str:
+            return prefix + topic if topic else ""
+
+        return replace(self, pose=ns(self.pose), joints=ns(self.joints),
+                       sclera_force=ns(self.sclera_force), tip_force=ns(self.tip_force),
+                       linear_cmd=ns(self.linear_cmd), angular_cmd=ns(self.angular_cmd))
 
 
 def default_topics() -> dict[str, ArmTopics]:
@@ -118,7 +121,10 @@ class RosPairConfig:
         stale_after_s: watchdog bound: an arm whose joints or sclera force are older than this
             stops the pair (zero velocity published, the episode fails). The safety layer
             itself stops an arm whose force is 50 ms old; this bound is the last line.
-        master_timeout_s: a master that has not answered for this long stops the pair.
+            Default 0.10 s, or ``$SHERLEARN_ROS_STALE_AFTER_S`` (a loaded shared machine
+            running the stand-in can stall its node for more than 100 ms).
+        master_timeout_s: a master that has not answered for this long stops the pair
+            (default 0.5 s, or ``$SHERLEARN_ROS_MASTER_TIMEOUT_S``).
         connect_timeout_s: how long to wait for the master and then for the first readings.
         command_timeout_s: with no command applied for this long the watchdog publishes zero
             velocity (a stuck policy does not leave the last twist running).
@@ -131,8 +137,8 @@ class RosPairConfig:
 
     master_uri: str = ""
     control_dt_s: float = 0.01
-    stale_after_s: float = 0.10
-    master_timeout_s: float = 0.5
+    stale_after_s: float = field(default_factory=lambda: _env_s("STALE_AFTER_S", 0.10))
+    master_timeout_s: float = field(default_factory=lambda: _env_s("MASTER_TIMEOUT_S", 0.5))
     connect_timeout_s: float = 5.0
     command_timeout_s: float = 0.10
     topics: dict[str, ArmTopics] = field(default_factory=default_topics)
@@ -161,6 +167,14 @@ class RosPairConfig:
         """Worst case from the last good reading to zero velocity published (stated bound):
         the stale bound plus two watchdog periods."""
         return self.stale_after_s + 2 * WATCHDOG_PERIOD_S
+
+
+def _env_s(name: str, default: float) -> float:
+    text = os.environ.get(f"SHERLEARN_ROS_{name}", "")
+    try:
+        return float(text) if text else default
+    except ValueError:
+        raise ConfigError(f"$SHERLEARN_ROS_{name} = {text!r} is not a number of seconds") from None
 
 
 WATCHDOG_PERIOD_S = 0.01

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.errors import InvalidActionError
-from sherlearn.params import ARMS
+from sherlearn.errors import ConfigError, InvalidActionError
+from sherlearn.params import ARMS, AllParams, SimParams
 from sherlearn.robot import ControlLoop, PairObservation, RobotBackend
 from sherlearn.ros.msgs import rot_to_quat
 from sherlearn.safety import SafetyLayer, SafetyMode
@@ -53,11 +53,17 @@ class BackendEnv:
         self.safety_mode = SafetyMode.parse(safety)
         self.safety = SafetyLayer(self.safety_mode, backend.control_dt_s)
         self.max_steps = int(round(time_limit_s / backend.control_dt_s))
+        # the rates, as VesselFollowingEnv exposes them (record and eval read params.sim)
+        self.params = AllParams(sim=SimParams(physics_dt_s=backend.control_dt_s / 10,
+                                              control_dt_s=backend.control_dt_s,
+                                              episode_time_s=time_limit_s))
+        self.render_mode = None
         self.handle_wrench = np.zeros(12, dtype=F32)
         self.pedal = np.zeros(2, dtype=F32)
         self.loop: ControlLoop | None = None
         self._steps = 0
         self._episode = 0
+        self._t_start = 0.0
 
     @property
     def task(self) -> dict[str, Any]:
@@ -76,6 +82,7 @@ class BackendEnv:
         if self.loop is None:
             self.loop = ControlLoop(self.backend, self.safety)
         obs = self.loop.reset()
+        self._t_start = obs.time_s
         self._steps = 0
         return self._observation(obs), self._info(None)
 
@@ -104,26 +111,29 @@ class BackendEnv:
         if callable(stop):
             stop()
 
+    def render(self) -> None:
+        raise ConfigError("no camera on the ROS backend: record and eval without --video")
+
     def close(self) -> None:
         self.backend.close()
 
     # ------------------------------------------------------------------ helpers
     def _observation(self, obs: PairObservation) -> dict[str, NDArray[np.float32]]:
-        r, l = obs.arms["right"], obs.arms["left"]
+        r, lf = obs.arms["right"], obs.arms["left"]
         task = self.task
         target = np.asarray(task.get("target_rel_m", [math.nan] * 3), dtype=float)
         state = np.concatenate([
-            r.q, l.q, r.tip_pose[:3, 3], l.tip_pose[:3, 3], r.tip_pose[:3, 2], l.tip_pose[:3, 2],
-            [r.insertion_depth, l.insertion_depth], target,
+            r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
+            [r.insertion_depth, lf.insertion_depth], target,
             [float(task.get("is_pin", math.nan)), float(task.get("progress", math.nan))],
         ])
         pose = np.concatenate([r.tip_pose[:3, 3], _quat_wxyz(r.tip_pose[:3, :3]),
-                               l.tip_pose[:3, 3], _quat_wxyz(l.tip_pose[:3, :3])])
+                               lf.tip_pose[:3, 3], _quat_wxyz(lf.tip_pose[:3, :3])])
         return {
             "observation.state": state.astype(F32),
-            "observation.sclera_force": np.concatenate([r.sclera_force, l.sclera_force]).astype(F32),
-            "observation.tip_force": np.concatenate([r.tip_force, l.tip_force]).astype(F32),
-            "observation.joint_velocity": np.concatenate([r.qd, l.qd]).astype(F32),
+            "observation.sclera_force": np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32),
+            "observation.tip_force": np.concatenate([r.tip_force, lf.tip_force]).astype(F32),
+            "observation.joint_velocity": np.concatenate([r.qd, lf.qd]).astype(F32),
             "observation.tip_pose": pose.astype(F32),
             "observation.handle_wrench": self.handle_wrench.copy(),
             "observation.pedal": self.pedal.copy(),
@@ -144,7 +154,8 @@ class BackendEnv:
             "pins_touched": tuple(task.get("pins_touched", ())),
             "retina_contacts": int(task.get("retina_contacts", 0)),
             "success": bool(task.get("success", False)),
-            "time_s": float(task.get("time_s", obs.time_s if obs is not None else 0.0)),
+            "time_s": float(task.get("time_s", obs.time_s - self._t_start if obs is not None
+                                     else 0.0)),
             "true_sclera_force": true_f,
             "tip_force_norm": float(task.get("tip_force_norm", math.nan)),
             "events": {},

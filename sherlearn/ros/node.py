@@ -28,14 +28,15 @@ _NODE: dict[str, str] = {}  # the node of this process: {"name": ..., "master": 
 def require_rospy() -> ModuleType:
     """Import rospy, or say how to install it."""
     try:
-        import rospy
+        import rospy  # type: ignore[import-not-found, unused-ignore]
     except ImportError as err:
         raise MissingDependencyError(
             "the ROS backend needs rospy (ROS 1): run `bash scripts/ros_setup.sh` (Debian: "
             "apt-get install ros-core python3-rospy python3-geometry-msgs python3-std-msgs "
             f"python3-sensor-msgs, then the .pth it writes); import failed: {err}"
         ) from err
-    return rospy
+    module: ModuleType = rospy
+    return module
 
 
 class _TimeoutTransport(xmlrpc.client.Transport):
@@ -53,9 +54,10 @@ def master_pid(uri: str, timeout_s: float) -> int:
     """The master's pid via XML-RPC ``getPid``; raises OSError or TimeoutError after
     ``timeout_s`` (never hangs, unlike rospy's own retry loop)."""
     proxy = xmlrpc.client.ServerProxy(uri, transport=_TimeoutTransport(timeout_s))
-    code, _msg, pid = proxy.getPid("/sherlearn_probe")
+    answer: Any = proxy.getPid("/sherlearn_probe")
+    code, _msg, pid = answer
     if code != 1:
-        raise OSError(f"master answered getPid with code {code}")
+        raise OSError(f"master answered getPid with code {code!r}")
     return int(pid)
 
 
@@ -137,16 +139,19 @@ class RosCore:
         return self
 
     def kill(self, sig: int = signal.SIGKILL) -> None:
+        """End roscore and what it started. roslaunch puts rosmaster and rosout in sessions of
+        their own, so they are found by parent pid and signalled one by one."""
         if self.proc is not None and self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, sig)  # roscore's group: rosmaster and rosout too
-            except ProcessLookupError:
-                pass
+            kids = _descendants(self.proc.pid)
+            for pid in ([self.proc.pid, *kids] if sig == signal.SIGKILL else [self.proc.pid]):
+                _signal(pid, sig)
             try:
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
+                _signal(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout=5)
+            for pid in kids:  # whatever a graceful stop left behind
+                _signal(pid, signal.SIGKILL)
         if getattr(self, "_log", None) is not None:
             self._log.close()
 
@@ -156,3 +161,30 @@ class RosCore:
     def __exit__(self, *exc: object) -> None:
         self.kill(signal.SIGINT)
         shutil.rmtree(self._home, ignore_errors=True)
+
+
+def _signal(pid: int, sig: int) -> None:
+    try:
+        os.kill(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _descendants(pid: int) -> list[int]:
+    """Child processes of ``pid``, recursively (Linux /proc)."""
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        parents.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        for child in parents.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out

@@ -25,6 +25,7 @@ import time
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.env.sim import SimPair
 from sherlearn.env.task import VesselTrial, vessel_order_text
@@ -103,7 +104,7 @@ class StandIn:
             self._cmd[arm].clear()
 
     # ------------------------------------------------------------------ the robot
-    def twist(self, arm: str, now: float) -> np.ndarray:
+    def twist(self, arm: str, now: float) -> NDArray[np.float64]:
         """The arm's latest commanded twist in {B} [m/s, rad/s]; zero when stale or missing."""
         t: ArmTopics = self.config.topics[arm]
         got = self._cmd[arm]
@@ -123,12 +124,12 @@ class StandIn:
         rot = self.sim.reading(arm).tip_pose[:3, :3]
         return msgs.command_to_body(tw, rot, t)
 
-    def servo(self, arm: str, twist_b: np.ndarray) -> np.ndarray:
+    def servo(self, arm: str, twist_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """Resolved rate: q_dot = J_SB(q)^+ V^b, clipped to the joint speed limits."""
         q = self.sim.reading(arm).q
         qd, *_ = np.linalg.lstsq(self.kin[arm].body_jacobian(q), twist_b, rcond=None)
         lim = ROBOTS[arm].qd_max
-        return np.clip(qd, -lim, lim)
+        return np.asarray(np.clip(qd, -lim, lim), dtype=float)
 
     def step(self) -> None:
         """One servo tick: commands -> joint velocities -> physics -> published readings."""

@@ -4,6 +4,7 @@ It runs in its own thread on absolute 10 ms deadlines, apart from the control lo
 policy or a blocked loop cannot keep the last twist running::
 
     readings (per arm: joints, sclera force) --age > stale_after_s------> trip
+        (judged while the loop commands; a loop that stalled itself gets stale_after_s of grace)
     master getPid (own thread)             --silent > master_timeout_s--> trip
     commands                               --age > command_timeout_s---> publish zero (no trip)
     trip -> publish zero velocity on every arm, latch the reason; the backend then raises
@@ -48,6 +49,7 @@ class Watchdog:
         self.seen: dict[str, float] = {c: -float("inf") for c in channels}
         self.master_ok_s = now
         self.last_command_s = now
+        self.resumed_s = now
         self._zeroed = True
         self.armed = False
         self.fault: str | None = None
@@ -61,6 +63,9 @@ class Watchdog:
         self.seen[channel] = t_s
 
     def commanded(self, t_s: float, nonzero: bool) -> None:
+        """The control loop sent a command (zero or not) at ``t_s``."""
+        if t_s - self.last_command_s > self.command_timeout_s:
+            self.resumed_s = t_s  # the loop itself had stalled: readings get a fresh grace
         self.last_command_s = t_s
         self._zeroed = not nonzero
 
@@ -80,7 +85,14 @@ class Watchdog:
 
     # ------------------------------------------------------------------ checks
     def stale(self, now: float) -> list[tuple[str, float]]:
-        return [(c, now - t) for c, t in self.seen.items() if now - t > self.stale_after_s]
+        """Readings older than the bound, judged only while the control loop runs (a stalled
+        loop's robots were already zeroed by the command timeout, and its own stall must not
+        read as a dead robot) and counted from when the loop last resumed."""
+        if now - self.last_command_s > self.command_timeout_s:
+            return []
+        since = self.resumed_s
+        return [(c, now - t) for c, t in self.seen.items()
+                if now - max(t, since) > self.stale_after_s]
 
     def check(self, now: float) -> str | None:
         """One watchdog tick: trips (and returns the reason) or zeroes an idle command."""

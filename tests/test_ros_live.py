@@ -1,0 +1,333 @@
+"""The whole real path against a real ``roscore`` and the stand-in node (no robot needed).
+
+Each test starts its own roscore on a free port (ROS_HOME in a temporary folder) and the
+stand-in; the sherlearn client runs in a subprocess as a user would run it. Skipped where ROS 1
+is not installed (``bash scripts/ros_setup.sh``).
+"""
+
+from __future__ import annotations
+
+import queue
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("roscore") is None
+    or subprocess.run([sys.executable, "-c", "import rospy"], capture_output=True).returncode,
+    reason="ROS 1 not installed (bash scripts/ros_setup.sh)")
+
+EPISODE_S = 1.0
+STALE_S = 0.5
+"""The watchdog's stale bound in these tests: this shared 2-core machine stalls the stand-in's
+node past the 100 ms default now and then (a real robot's servo node does not)."""
+MASTER_S = 1.0
+STOP_SLACK_S = 0.4
+"""Allowance over the stated bound for scheduling on a loaded 2-core machine."""
+
+PROBE = textwrap.dedent("""
+    import sys, time, rospy
+    from geometry_msgs.msg import Vector3
+    out = open(sys.argv[1], "w", buffering=1)
+    rospy.init_node("probe", anonymous=True, disable_signals=True)
+    def cb(m, topic):
+        out.write(f"{time.time():.6f} {topic} {int(abs(m.x) + abs(m.y) + abs(m.z) > 0)}\\n")
+    for t in sys.argv[2:]:
+        rospy.Subscriber(t, Vector3, cb, callback_args=t, tcp_nodelay=True)
+    out.write("ready\\n")
+    while True:
+        time.sleep(0.1)
+""")
+
+RECORD_FALLBACK = textwrap.dedent("""
+    # `sherlearn record --robot ros`, until record has the flag: record_session on make_env("ros")
+    import sys
+    from pathlib import Path
+    from sherlearn.errors import SherlearnError
+    from sherlearn.record.session import RecordConfig, record_session
+    from sherlearn.robot_factory import make_env
+    root, episodes, seconds, uri = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+    try:
+        env = make_env("ros", time_limit_s=seconds, master_uri=uri)
+        try:
+            cfg = RecordConfig(root=root, episodes=episodes, episode_time_s=seconds, log=False,
+                               keyboard=False, progress=False)
+            res = record_session(cfg, env=env)
+        finally:
+            env.close()
+        print(f"{len(res.saved)} episode(s) saved", flush=True)
+    except SherlearnError as err:
+        print(f"sherlearn record: error: {err}", file=sys.stderr)
+        sys.exit(2)
+""")
+
+EVAL_FALLBACK = textwrap.dedent("""
+    # `sherlearn eval --robot ros`, until eval has the flag: the eval engine on make_env("ros")
+    import json, sys
+    from sherlearn import evaluate
+    from sherlearn.robot_factory import make_env
+    out, episodes, seconds, uri = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+    env = make_env("ros", safety="barrier", time_limit_s=seconds, master_uri=uri)
+    try:
+        evaluate._ENVS[("barrier", seconds, False)] = env
+        jobs = evaluate.make_jobs(evaluate.resolve_policy("scripted"), episodes,
+                                  time_limit_s=seconds)
+        res = evaluate.run_jobs(jobs, workers=1, progress=False)
+        doc = evaluate.metrics_document(res, {"robot": "ros"})
+    finally:
+        env.close()
+    json.dump(doc, open(out, "w"), default=float)
+""")
+
+
+def _cli_has(command: str, flag: str) -> bool:
+    out = subprocess.run([sys.executable, "-m", "sherlearn", command, "--help"],
+                         capture_output=True, text=True, timeout=120)
+    return flag in out.stdout
+
+
+class World:
+    """roscore + stand-in (+ an optional command probe), each its own process."""
+
+    def __init__(self, tmp: Path) -> None:
+        from sherlearn.ros.node import RosCore
+
+        self.tmp = tmp
+        self.core = RosCore().start()
+        self.env = {**self.core.env, "HF_HUB_OFFLINE": "1", "PYTHONUNBUFFERED": "1",
+                    "SHERLEARN_ROS_STALE_AFTER_S": str(STALE_S),
+                    "SHERLEARN_ROS_MASTER_TIMEOUT_S": str(MASTER_S)}
+        self.procs: list[subprocess.Popen[str]] = []
+        self.standin = self.spawn([sys.executable, "-m", "sherlearn", "standin", "--master-uri",
+                                   self.core.uri], "standin.log")
+        self.probe_log = tmp / "probe.txt"
+
+    def spawn(self, argv: list[str], log: str | None = None, **kw: object) -> subprocess.Popen[str]:
+        out = open(self.tmp / log, "w") if log else subprocess.PIPE  # noqa: SIM115
+        p = subprocess.Popen(argv, env=self.env, stdout=out, stderr=subprocess.STDOUT if log
+                             else subprocess.PIPE, text=True, cwd=self.tmp, **kw)
+        self.procs.append(p)
+        return p
+
+    def start_probe(self) -> None:
+        from sherlearn.ros.config import default_topics
+
+        topics = [t for a in default_topics().values() for t in (a.linear_cmd, a.angular_cmd)]
+        self.spawn([sys.executable, "-c", PROBE, str(self.probe_log), *topics], "probe.out")
+        deadline = time.monotonic() + 60
+        while not (self.probe_log.exists() and "ready" in self.probe_log.read_text()):
+            assert time.monotonic() < deadline, "the probe node did not start"
+            time.sleep(0.1)
+
+    def probe_events(self) -> list[tuple[float, int]]:
+        rows = [ln.split() for ln in self.probe_log.read_text().splitlines()[1:]]
+        return [(float(r[0]), int(r[2])) for r in rows if len(r) == 3]
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5)
+        self.core.kill()
+
+
+@pytest.fixture
+def world(tmp_path: Path) -> Iterator[World]:
+    w = World(tmp_path)
+    try:
+        yield w
+    finally:
+        w.close()
+
+
+def _lines(stream: object) -> queue.Queue[str]:
+    q: queue.Queue[str] = queue.Queue()
+
+    def pump() -> None:
+        for line in stream:  # type: ignore[attr-defined]
+            q.put(line)
+
+    threading.Thread(target=pump, daemon=True).start()
+    return q
+
+
+def _record_argv(w: World, root: Path, episodes: int) -> list[str]:
+    if _cli_has("record", "--robot"):
+        return [sys.executable, "-m", "sherlearn", "record", "--robot", "ros", "--master-uri",
+                w.core.uri, "--episodes", str(episodes), "--root", str(root),
+                "--episode-time-s", str(EPISODE_S), "--no-log", "--no-keyboard", "--no-progress"]
+    return [sys.executable, "-c", RECORD_FALLBACK, str(root), str(episodes), str(EPISODE_S),
+            w.core.uri]
+
+
+def _figures(stderr: str) -> str:
+    m = re.search(r"sherlearn ros: (.*)", stderr)
+    assert m, f"no rate/latency summary in:\n{stderr}"
+    return m.group(1)
+
+
+def test_record_two_episodes_through_ros(world: World) -> None:
+    from sherlearn.record.dataset import load_dataset, read_conditions
+
+    root = world.tmp / "demos"
+    p = world.spawn(_record_argv(world, root, 2))
+    out, err = p.communicate(timeout=150)
+    assert p.returncode == 0, err
+    ds = load_dataset(root)
+    assert ds.meta.total_episodes == 2
+    assert ds.meta.total_frames == 2 * round(EPISODE_S * 100)
+    assert len(read_conditions(root)) == 2
+    figures = _figures(err)
+    print(f"\nrecord --robot ros: {figures}")
+    rate = float(re.search(r"at ([\d.]+) Hz", figures).group(1))  # type: ignore[union-attr]
+    assert 60.0 < rate < 110.0  # absolute deadlines; a loaded 2-core CI box drops ticks
+
+
+def test_eval_through_ros_with_the_safety_layer(world: World) -> None:
+    import json
+
+    out_dir = world.tmp / "eval"
+    if _cli_has("eval", "--robot"):
+        argv = [sys.executable, "-m", "sherlearn", "eval", "--robot", "ros", "--master-uri",
+                world.core.uri, "--policy", "scripted", "--episodes", "1", "--output",
+                str(out_dir), "--time-limit-s", str(EPISODE_S), "--no-figures", "--workers", "1"]
+        metrics = out_dir / "metrics.json"
+    else:
+        out_dir.mkdir()
+        metrics = out_dir / "metrics.json"
+        argv = [sys.executable, "-c", EVAL_FALLBACK, str(metrics), "1", str(EPISODE_S),
+                world.core.uri]
+    p = world.spawn(argv)
+    _, err = p.communicate(timeout=150)
+    assert p.returncode == 0, err
+    doc = json.loads(metrics.read_text())
+    assert doc["episodes"] == 1
+    right = doc["arms"]["right"]
+    assert 0.0 <= right["sclera_force_max_mN"]["max"] < 120.0  # barrier mode held
+    print(f"\neval --robot ros: {_figures(err)}")
+
+
+@pytest.mark.parametrize("victim", ["standin", "master", "client"])
+def test_killing_the_robot_side_stops_commanding_and_keeps_saved_episodes(
+        world: World, victim: str) -> None:
+    from sherlearn.record.dataset import load_dataset
+    from sherlearn.ros.config import RosPairConfig
+
+    world.start_probe()
+    root = world.tmp / "demos"
+    p = world.spawn(_record_argv(world, root, 5))
+    lines = _lines(p.stdout)
+    deadline = time.monotonic() + 120
+    while True:  # wait for the first saved episode
+        assert time.monotonic() < deadline and p.poll() is None, p.stderr.read()  # type: ignore[union-attr]
+        try:
+            if re.search(r"episode 0.*saved|saved.*episode 0", lines.get(timeout=1.0)):
+                break
+        except queue.Empty:
+            pass
+    t_saved = time.time()
+    while not any(t > t_saved + 0.3 and nz for t, nz in world.probe_events()):
+        assert time.monotonic() < deadline and p.poll() is None, (
+            f"episode 1 never started (exit {p.poll()}): {p.stderr.read() if p.poll() else ''}")  # type: ignore[union-attr]
+        time.sleep(0.05)  # until episode 1 has been commanding for a while
+    t_kill = time.time()
+    if victim == "standin":
+        world.standin.kill()
+    elif victim == "master":
+        world.core.kill()
+    else:
+        p.terminate()  # SIGTERM: the client shuts down
+    rc = p.wait(timeout=60)
+    err = p.stderr.read()  # type: ignore[union-attr]
+    assert rc != 0
+    expected = {"standin": "robot readings went stale", "master": "master stopped answering",
+                "client": "episode(s) are saved"}[victim]
+    assert expected in err, err
+    cfg = RosPairConfig(stale_after_s=STALE_S, master_timeout_s=MASTER_S)
+    bound = {"standin": cfg.stop_bound_s, "master": cfg.master_timeout_s + 0.35,
+             "client": cfg.command_timeout_s}[victim]
+    events = world.probe_events()
+    after = [(t, nz) for t, nz in events if t > t_kill]
+    nonzero = [t for t, nz in events if nz]
+    assert after and after[-1][1] == 0, "the last command after the kill must be zero"
+    stop_s = max(0.0, max(nonzero) - t_kill) if nonzero else 0.0
+    print(f"\nkill {victim}: last non-zero command {stop_s * 1e3:.0f} ms after the kill "
+          f"(stated bound {bound * 1e3:.0f} ms); exit code {rc}; "
+          f"message: {err.strip().splitlines()[-1]}")
+    assert stop_s <= bound + STOP_SLACK_S
+    ds = load_dataset(root)
+    assert ds.meta.total_episodes >= 1  # the saved episodes survive
+
+
+RECONNECT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from sherlearn.errors import RobotConnectionError
+    from sherlearn.robot_factory import make_env
+    env = make_env("ros", time_limit_s=600.0, master_uri=sys.argv[1], connect_timeout_s=90.0)
+    env.reset(seed=0)
+    print("running", flush=True)
+    try:
+        while True:
+            env.step(np.zeros(12))
+    except RobotConnectionError as err:
+        print("lost:", err, flush=True)
+    env.reset(seed=1)  # waits for the robot to come back, then clears the watchdog
+    for _ in range(50):
+        obs, *_ = env.step(np.zeros(12))
+    assert np.all(np.isfinite(obs["observation.sclera_force"]))
+    print("reconnected", flush=True)
+    env.close()
+""")
+
+
+def test_reconnects_when_the_robot_node_comes_back(world: World) -> None:
+    p = world.spawn([sys.executable, "-c", RECONNECT, world.core.uri])
+    lines = _lines(p.stdout)
+
+    def wait_for(word: str) -> str:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=1.0)
+            except queue.Empty:
+                assert p.poll() is None, p.stderr.read()  # type: ignore[union-attr]
+                continue
+            if line.startswith(word):
+                return line
+        raise AssertionError(f"no {word!r} from the client")
+
+    wait_for("running")
+    world.standin.kill()
+    assert "robot readings went stale" in wait_for("lost")
+    world.standin = world.spawn([sys.executable, "-m", "sherlearn", "standin", "--master-uri",
+                                 world.core.uri], "standin2.log")
+    wait_for("reconnected")
+    assert p.wait(timeout=60) == 0
+
+
+def test_record_command_rate_summary_format() -> None:
+    """The summary line the backend prints on close (parsed by the tests above)."""
+    from sherlearn.ros.backend import RosPair
+
+    pair = RosPair.__new__(RosPair)
+    pair.control_dt_s = 0.01
+    pair._pub_times = [0.01 * k for k in range(101)]  # type: ignore[assignment]
+    pair._latency = [0.001] * 101  # type: ignore[assignment]
+    pair.commands_sent, pair.late_ticks = 101, 0
+    assert re.match(r"101 commands at 100.00 Hz", pair.summary())
+
+
