@@ -14,6 +14,7 @@ Policy specs: ``scripted``, ``random``, ``package.module:factory``, a checkpoint
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import math
@@ -21,7 +22,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -289,6 +290,22 @@ def _env(safety: str, time_limit_s: float, render: bool) -> Any:
         _ENVS[key] = VesselFollowingEnv(safety=safety, time_limit_s=time_limit_s,
                                         render_mode="rgb_array" if render else None)
     return _ENVS[key]
+
+
+@contextlib.contextmanager
+def robot_env(robot: str, safety: str, time_limit_s: float, **kw: Any) -> Iterator[Any]:
+    """Run this process's episodes on ``robot`` (``sherlearn.robot_factory.make_env``) instead
+    of a fresh simulator; the environment is closed (robots at zero velocity) on exit."""
+    from sherlearn.robot_factory import make_env
+
+    env = make_env(robot, safety=safety, time_limit_s=time_limit_s, **kw)
+    key = (safety, time_limit_s, False)
+    _ENVS[key] = env
+    try:
+        yield env
+    finally:
+        _ENVS.pop(key, None)
+        env.close()
 
 
 _CACHED: dict[PolicyFactory, Any] = {}

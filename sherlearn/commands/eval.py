@@ -18,6 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--policy", required=True, metavar="SPEC",
                    help="scripted, random, package.module:factory, a checkpoint folder, or a "
                    "simulated surgeon operator:bmat|bmac:sitting|standing")
+    from sherlearn.robot_factory import add_robot_arguments
+
+    add_robot_arguments(p)
     p.add_argument("--episodes", type=int, default=10, help="number of episodes (default 10)")
     p.add_argument("--output", type=Path, required=True, help="folder for metrics.json")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
@@ -54,7 +57,13 @@ def run(args: argparse.Namespace) -> int:
                         time_limit_s=args.time_limit_s, keep_frames=args.record is not None,
                         video_dir=args.output / "videos" if args.render else None,
                         condition=condition)
-    results = ev.run_jobs(jobs, args.workers)
+    if args.robot == "ros":
+        if args.render:
+            raise ConfigError("--render needs the simulated pair; drop it with --robot ros")
+        with ev.robot_env("ros", args.safety, args.time_limit_s, master_uri=args.master_uri):
+            results = ev.run_jobs(jobs, 1)  # one real pair, one rospy node per process
+    else:
+        results = ev.run_jobs(jobs, args.workers)
     summary = ev.write_eval_output(args.output, results, condition,
                                    extra={"seed": args.seed, "time_limit_s": args.time_limit_s},
                                    figures=not args.no_figures)

@@ -16,6 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "right arrow = end the episode early (saved), left arrow = re-record it, esc = stop. "
         "Ctrl-C discards only the episode in progress.",
     )
+    from sherlearn.robot_factory import add_robot_arguments
+
+    add_robot_arguments(p)
     p.add_argument("--episodes", type=int, default=1, help="episodes to save (default 1)")
     p.add_argument("--root", type=Path, required=True, help="dataset folder")
     p.add_argument("--repo-id", default="sherlearn/demos",
@@ -65,7 +68,20 @@ def run(args: argparse.Namespace) -> int:
         log=not args.no_log, log_path=args.log, keyboard=False if args.no_keyboard else None,
         progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
     )
-    res = record_session(cfg)
+    env = None
+    if args.robot == "ros":
+        from sherlearn.errors import ConfigError
+        from sherlearn.robot_factory import make_env
+
+        if args.video:
+            raise ConfigError("--video needs the simulated pair; drop --video with --robot ros")
+        env = make_env("ros", safety=args.safety, time_limit_s=args.episode_time_s,
+                       master_uri=args.master_uri)
+    try:
+        res = record_session(cfg, env=env)
+    finally:
+        if env is not None:
+            env.close()
     log = f"; log {res.log_path}" if res.log_path else ""
     print(f"{len(res.saved)} episode(s) saved this session ({res.discarded} discarded); "
           f"{res.total_episodes} in {cfg.root}{log}")
