@@ -60,9 +60,9 @@ def _lerobot_loader_rate(root: Path, batch: int, batches: int) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", type=Path, help="a recorded dataset (default: record 2 x 10 s)")
+    ap.add_argument("--dataset", type=Path, help="a recorded dataset (default: record 2 x 5 s)")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2 = 2 CPUs)")
-    ap.add_argument("--steps", type=int, default=150, help="timed BC steps (default 150)")
+    ap.add_argument("--steps", type=int, default=100, help="timed BC steps (default 100)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from sherlearn.policies.bc import BCLearner
@@ -76,14 +76,14 @@ def main() -> int:
             from _policy_data import record_scripted
 
             t0 = time.perf_counter()
-            root = record_scripted(Path(tmp) / "demos", [0, 1], time_limit_s=10.0)
-            print(f"recorded 2 x 10 s of scripted demonstrations in {time.perf_counter() - t0:.1f} s")
+            root = record_scripted(Path(tmp) / "demos", [0, 1], time_limit_s=5.0)
+            print(f"recorded 2 x 5 s of scripted demonstrations in {time.perf_counter() - t0:.1f} s")
         cols = load_columns(root)
         print(f"dataset: {cols.num_frames} frames, {cols.num_episodes} episodes")
         torch.manual_seed(0)
         ours = _rate(BCLearner(cols), 256, args.steps)
         act = LerobotLearner.create("act", cols)
-        peer = _rate(act, 256, max(5, args.steps // 30))
+        peer = _rate(act, 256, 4)
         print(line("bc training", ours, peer, "samples/s", "lerobot ACTPolicy (dim 128, chunk 20) "
                    "forward+backward, same data and batch 256"))
         learner = BCLearner(cols)
@@ -92,7 +92,7 @@ def main() -> int:
         for _ in range(200):
             learner.sample(rng, 256)
         ours_data = 200 * 256 / (time.perf_counter() - t0)
-        peer_data = _lerobot_loader_rate(root, 256, 8)
+        peer_data = _lerobot_loader_rate(root, 64, 6)
         print(line("training data", ours_data, peer_data, "frames/s", "LeRobotDataset + "
                    "DataLoader with a 20-step action window (lerobot's trainer path)"))
     return 0

@@ -120,3 +120,29 @@ def test_wrong_observation_shape_at_run_time(bc_ckpt: Path) -> None:
     obs["observation.sclera_force"] = np.zeros(3, np.float32)
     with pytest.raises(CheckpointError, match=r"observation\.sclera_force.*\(3,\)"):
         policy(obs)
+
+
+def test_targets_are_the_nominal_action_not_the_applied_twist(bc_ckpt: Path) -> None:
+    """The policy learns what the demonstrator asked for; the shield stays in the env."""
+    from safetensors.torch import load_file
+
+    from sherlearn.features import ACTION_FEATURE
+    from sherlearn.policies.data import load_columns
+
+    cfg = json.loads((bc_ckpt / "config.json").read_text())
+    assert cfg["features"]["action"]["names"] == list(ACTION_FEATURE.names)
+    cols = load_columns(cfg["dataset"]["root"], ("action", "safety.applied_twist"))
+    w = load_file(str(bc_ckpt / "model.safetensors"))
+    np.testing.assert_allclose(w["norm.action_mean"].numpy(), cols.stats["action"]["mean"])
+    assert not np.allclose(cols.stats["action"]["mean"], cols.stats["safety.applied_twist"]["mean"])
+
+
+def test_accepts_the_envs_observation_space(bc_ckpt: Path) -> None:
+    import gymnasium as gym
+
+    import sherlearn.env  # noqa: F401
+
+    env = gym.make("sherlearn/VesselFollowing-v0").unwrapped
+    policy = load_policy(bc_ckpt, env.observation_space)
+    assert policy.kind == "bc" and set(policy.inputs) == {"observation.state",
+                                                           "observation.sclera_force"}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
 SUPERVISED = ("bc", "act", "diffusion")
 RL = ("sac", "ppo")
@@ -50,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--n-action-steps", type=int, default=None,
                    help="actions executed before the policy replans (default: bc 1, act 10, "
                    "diffusion 8)")
+    p.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+                   help="act: query every tick and average the overlapping chunks with weights "
+                   "exp(-COEFF i) (ACT's temporal ensembling; the paper uses 0.01)")
     p.add_argument("--fps", type=int, default=None,
                    help="train on the dataset subsampled to this rate (default: as recorded)")
     p.add_argument("--images", action="store_true",
@@ -82,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
                               f"from `sherlearn record`)")
         from sherlearn.policies.train import train_supervised
 
-        res = train_supervised(args)
+        res: Any = train_supervised(args)
     else:
         from sherlearn.policies.rl import train_rl
 

@@ -97,8 +97,8 @@ def open_dataset(root: str | Path, repo_id: str | None = None) -> Any:
     try:  # the recorder's loader checks the dataset's integrity first
         from sherlearn.record import load_dataset
     except ImportError:
-        load_dataset = None
-    if load_dataset is not None:
+        pass
+    else:
         return load_dataset(root, repo_id)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -136,7 +136,7 @@ def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTIO
     arrays = {k: v[order] for k, v in arrays.items()}
     ep = ep[order]
     start, end = _bounds(ep)
-    stats = {}
+    stats: dict[str, dict[str, NDArray[np.float32]]] = {}
     for k in keys:
         st = ds.meta.stats.get(k) if ds.meta.stats else None
         if st is None:

@@ -136,7 +136,8 @@ class LerobotLearner:
 
     @classmethod
     def create(cls, kind: str, columns: Columns, chunk: int | None = None,
-               n_action_steps: int | None = None, images: bool = False) -> LerobotLearner:
+               n_action_steps: int | None = None, images: bool = False,
+               temporal_ensemble: float | None = None) -> LerobotLearner:
         if images:
             if not columns.image_keys:
                 raise ConfigError(f"--images: dataset {columns.root} has no camera features")
@@ -149,6 +150,11 @@ class LerobotLearner:
         if n_action_steps:
             over["n_action_steps"] = n_action_steps
         over["n_action_steps"] = min(over["n_action_steps"], over[size_key])
+        if temporal_ensemble is not None:
+            if kind != "act":
+                raise ConfigError("--temporal-ensemble is ACT's; diffusion replans every "
+                                  "--n-action-steps")
+            over.update(temporal_ensemble_coeff=temporal_ensemble, n_action_steps=1)
         shapes = {STATE: columns.specs[STATE].shape, ENV_STATE: columns.specs[FORCE].shape,
                   ACTION_KEY: columns.specs[ACTION_KEY].shape}
         stats = {STATE: columns.stats[STATE], ENV_STATE: columns.stats[FORCE],

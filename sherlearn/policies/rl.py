@@ -61,14 +61,15 @@ class RLConfig:
             raise ConfigError("total_steps must be >= 1 and episode_s > 0")
 
 
-class PolicyInputs(gym.ObservationWrapper):  # type: ignore[type-arg]
+class PolicyInputs(gym.ObservationWrapper):
     """The observation dict as one normalised, clipped float32 vector (SB3 can't take dotted
     dict keys). Same features and normalisation as BC: ``inputs`` of the observation."""
 
-    def __init__(self, env: gym.Env, norm: Normalizer, inputs: tuple[str, ...]) -> None:  # type: ignore[type-arg]
+    def __init__(self, env: gym.Env, norm: Normalizer, inputs: tuple[str, ...]) -> None:
         super().__init__(env)
         self.norm, self.inputs = norm, inputs
-        dim = sum(int(env.observation_space[k].shape[0]) for k in inputs)
+        space: Any = env.observation_space
+        dim = sum(int(space[k].shape[0]) for k in inputs)
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (dim,), np.float32)
 
     def observation(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
@@ -82,10 +83,10 @@ def flatten_obs(norm: Normalizer, inputs: tuple[str, ...],
     return np.clip(torch.cat(parts).numpy(), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
 
-class UnitActions(gym.ActionWrapper):  # type: ignore[type-arg]
+class UnitActions(gym.ActionWrapper):
     """Agent actions in [-1, 1]^12, times ``scale``, are the nominal twist given to the env."""
 
-    def __init__(self, env: gym.Env, scale: NDArray[np.float32]) -> None:  # type: ignore[type-arg]
+    def __init__(self, env: gym.Env, scale: NDArray[np.float32]) -> None:
         super().__init__(env)
         self.scale = scale.astype(np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, scale.shape, np.float32)
@@ -144,7 +145,7 @@ class ShieldStats:
         return d
 
 
-def make_env(cfg: RLConfig, norm: Normalizer, scale: NDArray[np.float32]) -> gym.Env:  # type: ignore[type-arg]
+def make_env(cfg: RLConfig, norm: Normalizer, scale: NDArray[np.float32]) -> gym.Env:
     import sherlearn.env  # noqa: F401 - registers the environment
 
     env = gym.make("sherlearn/VesselFollowing-v0", safety=cfg.safety,
@@ -208,8 +209,11 @@ class RLActor:
     @torch.no_grad()
     def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         x = flatten_obs(self.module.norm, self.inputs, obs)
-        a, _ = self.module.policy.predict(x, deterministic=True)
-        return (np.clip(a, -1, 1) * self.module.action_scale.numpy()).astype(np.float32)
+        policy: Any = self.module.policy
+        scale: Any = self.module.action_scale
+        a, _ = policy.predict(x, deterministic=True)
+        out: NDArray[np.float32] = (np.clip(a, -1, 1) * scale.numpy()).astype(np.float32)
+        return out
 
 
 def build(config: dict[str, Any]) -> tuple[nn.Module, Callable[[], RLActor]]:
@@ -362,7 +366,7 @@ def train_rl(args: Any) -> RLReport:
         tensors["sac.log_ent_coef"] = model.log_ent_coef.detach()
     state = {"step": cfg.total_steps, "optimizers": opt_meta, "shield": asdict(shield)}
     ckpt.save_checkpoint(out, config, module, (tensors, state))
-    (out / "train_log.json").write_text(json.dumps({"wall_s": wall, **config["shield"],
+    (out / "train_log.json").write_text(json.dumps({"wall_s": wall, **shield.summary(),
                                                     "warm_start": warm}, indent=1))
     return RLReport(out, cfg.algo, cfg.total_steps, wall, shield.summary(), warm)
 

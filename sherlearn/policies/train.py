@@ -65,6 +65,7 @@ def train_supervised(args: Any) -> SupervisedReport:
         from sherlearn.policies.lerobot_policies import LerobotLearner
 
         learner = LerobotLearner.create(kind, cols, chunk=args.chunk,
-                                        n_action_steps=args.n_action_steps, images=args.images)
+                                        n_action_steps=args.n_action_steps, images=args.images,
+                                        temporal_ensemble=getattr(args, "temporal_ensemble", None))
     result = fit(learner, cfg, args.output, resume=args.resume, progress=not args.no_progress)
     return SupervisedReport(kind, Path(args.output), result, cols.num_frames, cols.num_episodes)

@@ -109,7 +109,7 @@ def fit(learner: Learner, cfg: TrainConfig, output: str | Path, resume: bool = F
         [p for p in module.parameters() if p.requires_grad], lr=cfg.lr,
         weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(cfg))
-    start, losses = 0, []
+    start, losses = 0, list[float]()
     if resume:
         start, losses = _restore(output, module, opt, sched)
         if start >= cfg.steps:
