@@ -197,7 +197,7 @@ class ArmSafety:
         """One tick: nominal body twist (6,) [m/s, rad/s] -> joint velocities (5,)."""
         cfg = self.config
         nominal = np.asarray(nominal, dtype=float)
-        if nominal.shape != (6,) or not np.isfinite(nominal).all():
+        if nominal.shape != (6,) or not math.isfinite(float(nominal.sum())):  # NaN/inf propagate
             return self._stop(Fault.BAD_COMMAND,
                               f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
                               f"{nominal.shape}" + ("" if nominal.shape != (6,) else
@@ -206,8 +206,8 @@ class ArmSafety:
             return self._stop(Fault.STALE_FORCE, "no force reading", nominal)
         force = np.asarray(reading.sclera_force, dtype=float)
         q = np.asarray(reading.q, dtype=float)
-        if force.shape != (2,) or q.shape != (5,) or not (
-                np.isfinite(force).all() and np.isfinite(q).all()):
+        if force.shape != (2,) or q.shape != (5,) or not math.isfinite(
+                float(force.sum() + q.sum())):
             return self._stop(Fault.STALE_FORCE, "force or joint reading missing or non-finite",
                               nominal)
         age = t_s - reading.force_stamp_s
@@ -268,15 +268,21 @@ class ArmSafety:
             return zero, rep
         qd = np.minimum(np.maximum(res.qd, lb), ub)
         applied = jac @ qd
-        self._prev_port_rate = (applied[0] - depth * applied[4], applied[1] + depth * applied[3])
+        self._prev_port_rate = (float(applied[0] - depth * applied[4]),
+                                float(applied[1] + depth * applied[3]))
         barrier_on = qp.barrier_rows > 0 and bool((qp.G @ qd >= qp.h - 1e-9).any())
-        # What the robot would do with the nominal twist and no safety: the same weighted
-        # least squares, unconstrained. The correction is the weighted twist difference.
-        jw = jac * self._weights[:, None]
-        free = np.linalg.solve(qp.P, jw.T @ (self._weights * (self._scaling * nominal)))
-        err = self._weights * (jac @ (qd - free))
-        report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on,
-                           math.sqrt(float(err @ err)), res.status, qd, applied, desired)
+        at_bound = bool(((qd >= ub - 1e-12) | (qd <= lb + 1e-12)).any())
+        correction = 0.0
+        if active[0] or active[1] or barrier_on or at_bound:
+            # What the robot would do with the nominal twist and no safety: the same weighted
+            # least squares, unconstrained. The correction is the weighted twist difference.
+            # (With nothing active the QP's optimum is that solution: the correction is 0.)
+            jw = jac * self._weights[:, None]
+            free = np.linalg.solve(qp.P, jw.T @ (self._weights * (self._scaling * nominal)))
+            err = self._weights * (jac @ (qd - free))
+            correction = math.sqrt(float(err @ err))
+        report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on, correction,
+                           res.status, qd, applied, desired)
         return qd, report
 
 

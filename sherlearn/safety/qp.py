@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import qpsolvers
 from numpy.typing import NDArray
@@ -64,12 +65,18 @@ class BarrierInput:
 def joint_bounds(
     q: Array, q_min: Array, q_max: Array, qd_max: Array, qdd_max: Array, dt: float
 ) -> tuple[Array, Array]:
-    """Velocity bounds that keep the joints inside their limits one tick later."""
-    room_up = np.maximum(q_max - q, 0.0)
-    room_dn = np.maximum(q - q_min, 0.0)
-    ub = np.minimum(np.minimum(qd_max, np.sqrt(2.0 * qdd_max * room_up)), (q_max - q) / dt)
-    lb = np.maximum(np.maximum(-qd_max, -np.sqrt(2.0 * qdd_max * room_dn)), (q_min - q) / dt)
-    return lb, ub
+    """Velocity bounds that keep the joints inside their limits one tick later.
+
+    Per joint: ``ub = min(qd_max, sqrt(2 a (q_max - q)), (q_max - q) / dt)`` and the mirror
+    image for ``lb`` (scalar loop: five joints cost less in Python floats than in numpy calls).
+    """
+    lb, ub = [], []
+    for qi, lo, hi, v, a in zip(q.tolist(), q_min.tolist(), q_max.tolist(), qd_max.tolist(),
+                                qdd_max.tolist(), strict=True):
+        up, dn = hi - qi, qi - lo
+        ub.append(min(v, math.sqrt(2.0 * a * up) if up > 0.0 else 0.0, up / dt))
+        lb.append(max(-v, -math.sqrt(2.0 * a * dn) if dn > 0.0 else 0.0, -dn / dt))
+    return np.array(lb), np.array(ub)
 
 
 def port_map(depth_m: float) -> Array:
@@ -106,15 +113,18 @@ def build_joint_qp(
 ) -> JointQP:
     """Matrices of the QP for one arm (see the module docstring)."""
     jw = jac * weights[:, None]
-    p = jw.T @ jw + damping * np.eye(jac.shape[1])
+    p = jw.T @ jw
+    p.flat[:: p.shape[0] + 1] += damping
     c = -(jw.T @ (weights * twist))
-    g: Array
-    h: Array
-    if barrier is None:
-        g, h = np.zeros((0, jac.shape[1])), np.zeros(0)
-    else:
-        g, h = barrier
-    return JointQP(P=p, q=c, G=g, h=h, lb=lb, ub=ub)
+    if barrier is None or barrier[0].shape[0] == 0:
+        return JointQP(P=p, q=c, G=_NO_ROWS, h=_NO_RHS, lb=lb, ub=ub)
+    return JointQP(P=p, q=c, G=barrier[0], h=barrier[1], lb=lb, ub=ub)
+
+
+_NO_ROWS = np.zeros((0, 5))
+_NO_RHS = np.zeros(0)
+_SENSE = {n: np.zeros(n, dtype=np.intc) for n in range(5, 12)}
+_LOWER_INF = np.full(8, -1e30)
 
 
 @dataclass(frozen=True)
@@ -124,19 +134,23 @@ class QPResult:
 
 
 def _solve_daqp(qp: JointQP) -> QPResult:
-    """daqp called directly: the same solver qpsolvers wraps, without ~10 us of checks."""
-    import daqp
-
-    n = qp.P.shape[0]
-    a = qp.G if qp.G.shape[0] else np.zeros((0, n))
-    upper = np.concatenate([qp.ub, qp.h])
-    lower = np.concatenate([qp.lb, np.full(qp.h.shape[0], -1e30)])
-    x, _, flag, _ = daqp.solve(qp.P, qp.q, a, upper, lower, np.zeros(upper.shape[0], np.intc))
+    """daqp called directly: the same solver qpsolvers wraps, without ~15 us of checks."""
+    m = qp.h.shape[0]
+    if m:
+        upper = np.concatenate((qp.ub, qp.h))
+        lower = np.concatenate((qp.lb, _LOWER_INF[:m]))
+    else:
+        upper, lower = qp.ub, qp.lb
+    n = upper.shape[0]
+    sense = _SENSE.get(n)
+    if sense is None:
+        sense = np.zeros(n, dtype=np.intc)
+    x, _, flag, _ = daqp.solve(qp.P, qp.q, qp.G, upper, lower, sense)
     if flag == -1:
         return QPResult(None, "infeasible")
-    if flag < 1 or not np.all(np.isfinite(x)):
+    if flag < 1 or not math.isfinite(float(x.sum())):
         return QPResult(None, "solver_failure")
-    return QPResult(np.asarray(x, dtype=float), "ok")
+    return QPResult(x, "ok")
 
 
 def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
@@ -146,7 +160,7 @@ def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
     any other name goes through ``qpsolvers.solve_qp(..., solver=name)``, e.g. ``"quadprog"``,
     ``"proxqp"``, ``"osqp"``, or ``"qpsolvers:daqp"`` for daqp through qpsolvers.
     """
-    if np.any(qp.lb > qp.ub + 1e-12):
+    if (qp.lb > qp.ub + 1e-12).any():
         return QPResult(None, "infeasible")
     if solver == "daqp":
         try:
