@@ -117,7 +117,32 @@ def map_device_twist(v_o: Array, w_o: Array, rot_sb: Array, rot_so: Array,
         (6,) body twist (vx, vy, vz, wx, wy, wz) in {B} [m/s, rad/s].
     """
     r_bo = np.asarray(rot_sb).T @ np.asarray(rot_so)
-    return np.asarray(scaling) * np.concatenate([r_bo @ v_o, r_bo @ w_o])
+    out: Array = np.asarray(scaling) * np.concatenate([r_bo @ v_o, r_bo @ w_o])
+    return out
+
+
+def so3_exp(rotvec: Array) -> Array:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    w = np.asarray(rotvec, dtype=float)
+    th = math.sqrt(float(w @ w))
+    k: Array = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-9:
+        return np.eye(3) + k
+    out: Array = np.eye(3) + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
+    return out
+
+
+def so3_log(rot: Array) -> Array:
+    """Rotation vector of a rotation matrix."""
+    r = np.asarray(rot, dtype=float)
+    c = max(-1.0, min(1.0, 0.5 * (float(np.trace(r)) - 1.0)))
+    th = math.acos(c)
+    vee = 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if th < 1e-6:
+        return vee
+    if th > 3.0:  # near pi the skew part vanishes: let scipy take the general route
+        return np.asarray(Rotation.from_matrix(r).as_rotvec())
+    return vee * (th / math.sin(th))
 
 
 def sample_velocity(prev: DeviceSample, cur: DeviceSample) -> tuple[Array, Array]:
@@ -125,7 +150,7 @@ def sample_velocity(prev: DeviceSample, cur: DeviceSample) -> tuple[Array, Array
     dt = cur.t_s - prev.t_s
     v = (np.asarray(cur.position_m) - np.asarray(prev.position_m)) / dt
     rel = np.asarray(cur.rotation) @ np.asarray(prev.rotation).T
-    w = Rotation.from_matrix(rel).as_rotvec() / dt
+    w = so3_log(rel) / dt
     return v, w
 
 
@@ -158,7 +183,7 @@ class BmatArm:
             return BmatOutput(zero, False, "no device reading")
         prev, self._prev = self._prev, sample
         if not sample.engaged:
-            return BmatOutput(zero, False, "clutch open (stylus button released)")
+            return BmatOutput(zero, False, "clutch open (not engaged)")
         if sample.pedal <= self.config.pedal_threshold:
             return BmatOutput(zero, False, "foot pedal up")
         if prev is None or not prev.engaged:
@@ -177,7 +202,9 @@ class SimulatedPhantom:
     """A PHANTOM Omni-like stylus moved by a simulated hand: integrates the hand's velocity.
 
     The stylus cannot leave its workspace (position clamped to the box, rotation to the gimbal
-    range), so an operator must clutch and reposition before it runs out.
+    range), so an operator must clutch and reposition before it runs out. It is sampled once
+    per control tick: the driver's 500 Hz samples in between would only be averaged away by
+    :class:`BmatArm`, which takes the mean velocity since its last tick.
     """
 
     def __init__(self, spec: PhantomSpec | None = None) -> None:
@@ -185,8 +212,8 @@ class SimulatedPhantom:
         self.reset()
 
     def reset(self) -> None:
-        self.position = np.zeros(3)
-        self.rotvec = np.zeros(3)
+        self.position: Array = np.zeros(3)
+        self.rotvec: Array = np.zeros(3)
 
     def move(self, v_o: Array, w_o: Array, dt_s: float) -> None:
         half = self.spec.half_range_m
@@ -201,5 +228,5 @@ class SimulatedPhantom:
         return float(max(lin, ang))
 
     def sample(self, t_s: float, engaged: bool, pedal: float) -> DeviceSample:
-        rot = Rotation.from_rotvec(self.rotvec).as_matrix()
+        rot = so3_exp(self.rotvec)
         return DeviceSample(t_s, self.position.copy(), rot, engaged, pedal)

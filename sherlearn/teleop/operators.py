@@ -67,7 +67,8 @@ class PostureProfile:
     tremor_rms_m: float
     """RMS of the hand's 3-D tremor displacement, 6-12 Hz (DESIGN.md §3: 50-200 um)."""
     reaction_delay_s: float
-    """Visuomotor delay: the surgeon acts on what it saw this long ago."""
+    """Visuomotor delay: the surgeon acts on what it saw this long ago (rounded to control
+    ticks, plus the one tick between an observation and the next action)."""
     pivot_leak: float
     """Fraction of the tip's lateral velocity that also moves the shaft at the port."""
     force_gain_mps_per_n: float = 0.02
@@ -83,7 +84,7 @@ class PostureProfile:
     """Rate of pedal lapses (the foot slips to ``pedal_lapse_level``), right and left pedal."""
     pedal_lapse_s: float = 0.4
     pedal_lapse_level: float = 0.3
-    reorient_m: tuple[float, float] = (0.6e-3, 2.0e-3)
+    reorient_m: tuple[float, float] = (0.8e-3, 2.6e-3)
     """Left hand: how far it moves the shaft at the port to re-orient the eye, range [m]
     (the eye turns and loads both ports; ~1 mm is ~50-100 mN)."""
     reorient_mps: float = 1.0e-3
@@ -109,11 +110,12 @@ class PostureProfile:
             raise ConfigError("PostureProfile.reaction_delay_s and pivot_leak must be >= 0")
 
 
-SITTING = PostureProfile("sitting", tremor_rms_m=80e-6, reaction_delay_s=0.15, pivot_leak=0.45)
+SITTING = PostureProfile("sitting", tremor_rms_m=80e-6, reaction_delay_s=0.15, pivot_leak=0.55,
+                         engage_jerk=0.25)
 STANDING = PostureProfile(
-    "standing", tremor_rms_m=182e-6, reaction_delay_s=0.2, pivot_leak=0.6,
+    "standing", tremor_rms_m=182e-6, reaction_delay_s=0.2, pivot_leak=0.75,
     force_gain_mps_per_n=0.015, speed_wobble=0.25, pedal_wobble=0.08,
-    pedal_lapse_per_s=(0.04, 0.12), engage_jerk=0.3, reorient_m=(0.8e-3, 2.4e-3),
+    pedal_lapse_per_s=(0.04, 0.12), engage_jerk=0.4, reorient_m=(1.0e-3, 3.2e-3),
 )
 PROFILES = {"sitting": SITTING, "standing": STANDING}
 CRUISE_MPS = {"bmat": 0.0017, "bmac": 0.0022}
@@ -180,7 +182,7 @@ class SimulatedOperator:
         self._speed = _OU(p.speed_wobble, 0.5, self.dt, rng)
         self._pedal_ou = _OU(p.pedal_wobble, 0.7, self.dt, rng, dim=2)
         self._lapse_left = np.zeros(2)  # seconds of lapse left per pedal
-        self._push_dir = np.zeros(2)
+        self._push_dir: Array = np.zeros(2)
         self._push_move_s = 0.0
         self._push_hold_s = 0.0
         self._next_push_s = float(rng.uniform(*p.reorient_every_s))
@@ -189,7 +191,7 @@ class SimulatedOperator:
         self._tick = 0
         self._prepared = False
         self._hooked = False
-        self.pedal = np.full(2, p.pedal_press)
+        self.pedal: Array = np.full(2, p.pedal_press)
         self.wrench = np.zeros(12)
         self._reset_mode()
 
@@ -301,7 +303,7 @@ class BmatOperator(SimulatedOperator):
         self.arms = {a: BmatArm(self.config) for a in ARMS}
         self.clutch_state = {a: "engaged" for a in ARMS}
         self._clutch_t = {a: 0.0 for a in ARMS}
-        self._residual = {a: np.zeros(3) for a in ARMS}
+        self._residual: dict[str, Array] = {a: np.zeros(3) for a in ARMS}
         self._ang_tremor = {a: Tremor(TremorConfig(self.profile.tremor_rms_m / 0.08), self.dt,
                                       self.rng) for a in ARMS}
         self._prev_tremor = {a: self.tremor[a].step() for a in ARMS}

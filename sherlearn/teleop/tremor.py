@@ -70,15 +70,21 @@ class Tremor:
         impulse[0] = 1.0
         h = signal.sosfilt(self.sos, impulse)
         self._scale = (config.rms_m / math.sqrt(3.0)) / math.sqrt(float(np.sum(h * h)))
-        self._zi = np.zeros((self.sos.shape[0], 2, 3))
+        self._zi: Array = np.zeros((self.sos.shape[0], 2, 3))
+        self._block: Array = np.zeros((0, 3))
         self.sample(int(2.0 * fs))  # run off the start-up transient
 
     def sample(self, n: int) -> Array:
         """The next ``n`` displacements, shape (n, 3) [m]."""
         x = self.rng.standard_normal((n, 3))
         y, self._zi = signal.sosfilt(self.sos, x, axis=0, zi=self._zi)
-        return np.asarray(y * self._scale)
+        out: Array = np.asarray(y * self._scale, dtype=float)
+        return out
 
     def step(self) -> Array:
-        """The next displacement (3,) [m]."""
-        return self.sample(1)[0]
+        """The next displacement (3,) [m] (filtered a block at a time: the same stream)."""
+        if len(self._block) == 0:
+            self._block = self.sample(256)
+        out: Array = self._block[0]
+        self._block = self._block[1:]
+        return out

@@ -64,8 +64,8 @@ class VirtualStylus:
     so rate devices and pose devices share the BMAT path."""
 
     def __init__(self) -> None:
-        self.position = np.zeros(3)
-        self.rotation = np.eye(3)
+        self.position: Array = np.zeros(3)
+        self.rotation: Array = np.eye(3)
         self._t: float | None = None
 
     def advance(self, t_s: float, v: Array, w: Array, engaged: bool,

@@ -10,8 +10,11 @@ Message format (version 1): one UTF-8 JSON object per datagram (at most 1024 byt
 ``q`` (unit quaternion): the stylus pose in the device base {O}; ``engaged``: the clutch;
 ``pedal``: 0..1. Send at the device's rate (100-1000 Hz). :class:`StreamSender` writes them.
 
-If no valid message for an arm arrives for ``timeout_s`` (by the receiver's clock), that arm
-gets no sample and the reason says how long the stream has been silent: the arm holds.
+If an arm's latest valid message is older than ``timeout_s``, that arm gets no sample and the
+reason says how long the stream has been silent: the arm holds. A message's age is the
+receiver's clock minus its ``t`` mapped through the smallest (arrival - ``t``) seen so far
+(clock offset plus the fastest delivery), so a datagram that sat in the socket buffer counts as
+old: ``t`` must be the sender's monotonic clock in seconds.
 """
 
 from __future__ import annotations
@@ -93,7 +96,7 @@ class NetworkDevice:
         self.arms = tuple(arms)
         self._sock: socket.socket | None = None
         self._last: dict[str, StreamMessage] = {}
-        self._arrival: dict[str, float] = {}
+        self._offset: dict[str, float] = {}
         self._opened_at = 0.0
         self.rejected = 0
         self.last_error = ""
@@ -102,9 +105,12 @@ class NetworkDevice:
     def address(self) -> tuple[str, int]:
         if self._sock is None:
             return self.host, self.port
-        return self._sock.getsockname()[:2]
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
 
     def open(self) -> None:
+        if self._sock is not None:
+            return  # already listening
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             sock.bind((self.host, self.port))
@@ -142,7 +148,8 @@ class NetworkDevice:
             prev = self._last.get(msg.arm)
             if prev is not None and msg.seq <= prev.seq:
                 continue  # late or repeated datagram
-            self._last[msg.arm], self._arrival[msg.arm] = msg, now
+            self._last[msg.arm] = msg
+            self._offset[msg.arm] = min(self._offset.get(msg.arm, math.inf), now - msg.t_s)
 
     def read(self, t_s: float) -> Mapping[str, DeviceReading]:
         now = time.monotonic()
@@ -157,7 +164,7 @@ class NetworkDevice:
                 out[arm] = DeviceReading(None, f"network: no message for the {arm} arm on "
                                                f"udp://{self.host}:{self.address[1]} yet{bad}")
                 continue
-            silent = now - self._arrival[arm]
+            silent = now - (msg.t_s + self._offset[arm])
             if silent > self.timeout_s:
                 out[arm] = DeviceReading(None, f"network: stream for the {arm} arm stopped "
                                                f"{silent:.2f} s ago (timeout "

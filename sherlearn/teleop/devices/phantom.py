@@ -25,6 +25,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.errors import MissingDependencyError
 from sherlearn.teleop.bmat import DeviceSample
@@ -62,12 +63,12 @@ class PhantomDevice:
     def __init__(self, arm: str = "right", device_name: str = "Default Device",
                  stale_s: float = 0.05,
                  pedal_source: Callable[[], float] | None = None) -> None:
-        self.arms = (arm,)
+        self.arms: tuple[str, ...] = (arm,)
         self.device_name = device_name
         self.stale_s = stale_s
         self.pedal_source = pedal_source
         self._lock = threading.Lock()
-        self._transform: np.ndarray | None = None
+        self._transform: NDArray[np.float64] | None = None
         self._buttons = 0
         self._stamp = -np.inf
         self._device: Any = None
@@ -75,7 +76,7 @@ class PhantomDevice:
     def open(self) -> None:
         hd, cbmod, devmod = load_openhaptics()
 
-        @cbmod.hd_callback
+        @cbmod.hd_callback  # type: ignore[untyped-decorator]
         def _servo() -> None:
             tf = np.array(hd.get_transform(), dtype=float)
             buttons = int(hd.get_buttons())

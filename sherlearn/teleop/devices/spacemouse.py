@@ -40,7 +40,7 @@ class SpaceMouseDevice:
 
     def __init__(self, arm: str = "right", speed_mps: float = 0.02, speed_radps: float = 0.3,
                  deadzone: float = 0.05) -> None:
-        self.arms = (arm,)
+        self.arms: tuple[str, ...] = (arm,)
         self.speed = np.array([speed_mps] * 3 + [speed_radps] * 3)
         self.deadzone = deadzone
         self._mod: Any = None
