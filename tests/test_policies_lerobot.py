@@ -59,3 +59,15 @@ def test_images_flag_without_cameras_is_a_one_line_error(demos: Path, tmp_path: 
                str(tmp_path / "x"), "--steps", "1", "--images", "--no-progress"])
     assert rc == 2
     assert "no camera features" in capsys.readouterr().err
+
+
+def test_temporal_ensembling_is_acts_own(demos: Path) -> None:
+    from sherlearn.errors import ConfigError
+    from sherlearn.policies.data import load_columns
+    from sherlearn.policies.lerobot_policies import LerobotLearner
+
+    cols = load_columns(demos)
+    cfg = LerobotLearner.create("act", cols, chunk=6, temporal_ensemble=0.01).module.policy.config
+    assert cfg.temporal_ensemble_coeff == 0.01 and cfg.n_action_steps == 1
+    with pytest.raises(ConfigError, match="ACT's"):
+        LerobotLearner.create("diffusion", cols, temporal_ensemble=0.01)
