@@ -75,7 +75,8 @@ def build_report(episodes: Sequence[ReportEpisode], output: Path,
          "" if pvals else "One condition only: no comparison."),
         ("Safety layer", render.safety_table(summary), "AFC activations count rising edges of "
          "the switching state per axis; interventions are ticks with a fault, an active AFC "
-         "axis, the barrier, or an applied twist that differs from the nominal one."),
+         "axis, the barrier, or a correction (safety.correction > 0.1 mm/s: the applied motion "
+         "differs from the nominal one's unconstrained tracking)."),
     ]
     if paper:
         sections.append(("Beside the paper", render.paper_table(paper),
