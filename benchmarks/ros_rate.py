@@ -88,6 +88,8 @@ def run(uri: str, seconds: float) -> None:
           f"(period p50 {s['period_p50_ms']:.2f} ms, p99 {s['period_p99_ms']:.2f} ms, max "
           f"{s['period_max_ms']:.1f} ms, {int(s['late_ticks'])} late ticks); "
           f"peer rospy.Rate(100): {peer_hz:.2f} Hz")
+    print(f"command rate [Hz]: ours={s['rate_hz']:.2f} peer={peer_hz:.2f} "
+          f"ratio={s['rate_hz'] / peer_hz:.3f}  [absolute deadlines vs rospy.Rate(100)]")
     print(f"observation -> command: p50 {s['latency_p50_ms']:.2f} ms, p99 "
           f"{s['latency_p99_ms']:.2f} ms")
     if one_way.size:

@@ -27,7 +27,7 @@ SCRIPTS = {  # name: (arguments, what it measures)
     "train_throughput": ([], "BC training samples per second on 2 CPUs"),
     "ros_rate": ([], "ROS 1 command rate and latency"),
 }
-LINE = re.compile(r"ours=\S+ peer=\S+ ratio=\S+")
+LINE = re.compile(r"ours=\S+.* peer=\S+.* ratio=\S+")
 
 
 def run(name: str, args: list[str]) -> tuple[list[str], float, int]:

@@ -161,6 +161,8 @@ def main() -> int:
                    pct(mink_s, 50), "us", "mink.solve_ik, 5-DoF, config+velocity limits"))
         print(line("one-arm step p99 (our layer per arm vs mink.solve_ik)", p99 / 2,
                    pct(mink_s, 99), "us", "mink.solve_ik"))
+        print(line("both-arm tick p50 vs two mink.solve_ik calls", p50, 2 * pct(mink_s, 50), "us",
+                   "mink.solve_ik x 2 arms"))
     print(line("both-arm tick p99 vs target", p99, 100.0, "us", "DESIGN.md target 100 us"))
     return 0
 
