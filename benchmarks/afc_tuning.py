@@ -50,8 +50,8 @@ def run(k_f: float, gamma: float) -> tuple[float, float, float, float]:
 def main() -> int:
     print(f"{'K_f':>6} {'Gamma':>6} {'max_R_mN':>9} {'max_L_mN':>9} {'%>120':>6} {'flips/s':>8}")
     for k_f, gamma in itertools.product((0.03, 0.1, 0.3), (5.0, 20.0, 80.0)):
-        r, l, pct, chat = run(k_f, gamma)
-        print(f"{k_f:>6} {gamma:>6} {r:>9.1f} {l:>9.1f} {pct:>6.2f} {chat:>8.2f}", flush=True)
+        r, lf, pct, chat = run(k_f, gamma)
+        print(f"{k_f:>6} {gamma:>6} {r:>9.1f} {lf:>9.1f} {pct:>6.2f} {chat:>8.2f}", flush=True)
     return 0
 
 
