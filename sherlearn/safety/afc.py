@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,8 +75,7 @@ def desired_force(threshold: float, sign: float, elapsed_s: float) -> tuple[floa
     return half * (e + 1.0), -half * e
 
 
-@dataclass(frozen=True)
-class AfcAxisOutput:
+class AfcAxisOutput(NamedTuple):
     active: bool
     desired_force_n: float
     desired_force_rate_nps: float

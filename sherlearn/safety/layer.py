@@ -19,7 +19,7 @@ import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -116,11 +116,11 @@ class SafetyConfig:
             raise ConfigError("SafetyConfig.disturbance_filter must be in [0, 1)")
 
 
-def _fields_equal(a: object, b: object) -> bool:
+def _fields_equal(a: tuple[object, ...], b: object) -> bool:
     if type(a) is not type(b):
         return False
-    for name in a.__dataclass_fields__:  # type: ignore[attr-defined]
-        x, y = getattr(a, name), getattr(b, name)
+    assert isinstance(b, tuple)
+    for x, y in zip(a, b, strict=True):
         if isinstance(x, np.ndarray):
             if not np.array_equal(x, y):
                 return False
@@ -129,8 +129,7 @@ def _fields_equal(a: object, b: object) -> bool:
     return True
 
 
-@dataclass(frozen=True, eq=False)
-class ArmReport:
+class ArmReport(NamedTuple):
     """What one arm's safety layer decided at one tick."""
 
     fault: Fault
@@ -151,7 +150,6 @@ class ArmReport:
     def __eq__(self, other: object) -> bool:
         return _fields_equal(self, other)
 
-    __hash__ = None  # type: ignore[assignment]
 
     @property
     def intervened(self) -> bool:

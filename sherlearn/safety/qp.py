@@ -19,7 +19,7 @@ r"""The mid-level optimizer: joint velocities from a desired body twist, as a QP
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import daqp
 import numpy as np
@@ -34,8 +34,7 @@ polygon's vertices then lie at limit / cos(20 deg) from the origin, so the cut l
 ``limit * cos(20 deg)``."""
 
 
-@dataclass(frozen=True)
-class JointQP:
+class JointQP(NamedTuple):
     """One arm's QP in qpsolvers' form (P, q, G, h, lb, ub); G and h may be empty."""
 
     P: Array
@@ -50,8 +49,7 @@ class JointQP:
         return int(self.G.shape[0])
 
 
-@dataclass(frozen=True)
-class BarrierInput:
+class BarrierInput(NamedTuple):
     """What the barrier needs for one arm, all in {B} and SI units."""
 
     force_n: Array  # (2,) current sclera force
@@ -91,15 +89,16 @@ def barrier_rows(jac: Array, b: BarrierInput, dt: float) -> tuple[Array, Array]:
     if mag < b.engage_n:
         return np.zeros((0, jac.shape[1])), np.zeros(0)
     base = math.atan2(f[1], f[0])
-    sens = b.stiffness_npm * dt * (port_map(b.depth_m) @ jac)  # (2, 5) dF per q_dot
+    sens = (b.stiffness_npm * dt) * (port_map(b.depth_m) @ jac)  # (2, 5) dF per q_dot
     f_free = f + b.disturbance_nps * dt
-    cut = b.limit_n * math.cos(BARRIER_HALF_ANGLE_RAD)
-    rows, rhs = [], []
-    for off in (0.0, -BARRIER_HALF_ANGLE_RAD, BARRIER_HALF_ANGLE_RAD):
-        n = np.array([math.cos(base + off), math.sin(base + off)])
-        rows.append(n @ sens)
-        rhs.append(cut - float(n @ f_free))
-    return np.array(rows), np.array(rhs)
+    angles = base + _OFFSETS
+    normals = np.column_stack((np.cos(angles), np.sin(angles)))  # current dir, -a, +a
+    cut = b.limit_n * _COS_HALF
+    return normals @ sens, cut - normals @ f_free
+
+
+_OFFSETS = np.array([0.0, -BARRIER_HALF_ANGLE_RAD, BARRIER_HALF_ANGLE_RAD])
+_COS_HALF = math.cos(BARRIER_HALF_ANGLE_RAD)
 
 
 def build_joint_qp(
@@ -127,8 +126,7 @@ _SENSE = {n: np.zeros(n, dtype=np.intc) for n in range(5, 12)}
 _LOWER_INF = np.full(8, -1e30)
 
 
-@dataclass(frozen=True)
-class QPResult:
+class QPResult(NamedTuple):
     qd: Array | None
     status: str  # "ok" | "infeasible" | "solver_failure"
 
