@@ -9,15 +9,21 @@ way to move a robot.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.env.sim import ArmReading
 from sherlearn.safety import PairReport, SafeCommand, SafetyLayer
+
+if TYPE_CHECKING:
+    from sherlearn.env.sim import ArmReading
+
+F32 = np.float32
 
 
 @dataclass(frozen=True)
@@ -26,6 +32,52 @@ class PairObservation:
 
     time_s: float
     arms: Mapping[str, ArmReading]
+
+
+def quat_wxyz(rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) rotation -> unit quaternion (w, x, y, z) with w >= 0 (MuJoCo's mju_mat2Quat, then
+    one sign convention for every backend); NaN in, NaN out."""
+    q = np.empty(4)
+    if not math.isfinite(float(rot.sum())):
+        q[:] = math.nan
+        return q
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=float).reshape(-1))
+    if q[0] < 0.0:
+        q *= -1.0
+    return q
+
+
+def quat_to_rot(q_wxyz: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Quaternion (w, x, y, z), normalised first -> (3, 3) rotation (MuJoCo's mju_quat2Mat)."""
+    q = np.array(q_wxyz, dtype=float)
+    n = math.sqrt(float(q @ q)) or 1.0
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, q / n)
+    return rot.reshape(3, 3)
+
+
+def observation_dict(
+    obs: PairObservation, target_rel_m: NDArray[np.float64], target_is_pin: float,
+    trial_progress: float, handle_wrench: NDArray[np.float32], pedal: NDArray[np.float32],
+) -> dict[str, NDArray[np.float32]]:
+    """The ``observation.*`` keys of sherlearn.features from both arms' readings and the task
+    part of the state (the right arm's target relative to its tip, in its base frame)."""
+    r, lf = obs.arms["right"], obs.arms["left"]
+    state = np.concatenate([
+        r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
+        [r.insertion_depth, lf.insertion_depth], target_rel_m, [target_is_pin, trial_progress],
+    ])
+    pose = np.concatenate([r.tip_pose[:3, 3], quat_wxyz(r.tip_pose[:3, :3]),
+                           lf.tip_pose[:3, 3], quat_wxyz(lf.tip_pose[:3, :3])])
+    return {
+        "observation.state": state.astype(F32),
+        "observation.sclera_force": np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32),
+        "observation.tip_force": np.concatenate([r.tip_force, lf.tip_force]).astype(F32),
+        "observation.joint_velocity": np.concatenate([r.qd, lf.qd]).astype(F32),
+        "observation.tip_pose": pose.astype(F32),
+        "observation.handle_wrench": handle_wrench.copy(),
+        "observation.pedal": pedal.copy(),
+    }
 
 
 class RobotBackend(Protocol):

@@ -23,17 +23,14 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.params import ARMS, ROBOTS, AllParams
+from sherlearn.robot import PairObservation
 from sherlearn.safety.command import SafeCommand, verify
-
-if TYPE_CHECKING:
-    from sherlearn.robot import PairObservation
 
 Array = NDArray[np.float64]
 VESSELS: tuple[str, ...] = ("red", "green", "blue", "yellow")
@@ -306,8 +303,6 @@ class SimPair:
 
     def observe(self) -> PairObservation:
         """The robot-backend protocol (sherlearn.robot): both arms' latest readings."""
-        from sherlearn.robot import PairObservation
-
         return PairObservation(self.time_s, dict(self._reading))
 
     def close(self) -> None:

@@ -22,7 +22,7 @@ from sherlearn.env.task import VesselTrial, vessel_order_text
 from sherlearn.errors import InvalidActionError
 from sherlearn.features import OBSERVATION_FEATURES
 from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
-from sherlearn.robot import ControlLoop, PairObservation
+from sherlearn.robot import ControlLoop, PairObservation, observation_dict
 from sherlearn.safety import PairReport, SafetyLayer, SafetyMode
 
 F32 = np.float32
@@ -35,12 +35,6 @@ def action_bound() -> NDArray[np.float32]:
         rp = ROBOTS[arm]
         per_arm += [rp.prismatic_speed_mps] * 3 + [rp.revolute_speed_radps] * 3
     return np.array(per_arm, dtype=F32)
-
-
-def _quat(rot: NDArray[np.float64]) -> NDArray[np.float64]:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, rot.reshape(-1))
-    return q
 
 
 class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
@@ -158,27 +152,10 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         return float(r)
 
     def _observation(self, obs: PairObservation) -> dict[str, NDArray[np.float32]]:
-        r, lf = obs.arms["right"], obs.arms["left"]
-        target_w = self.trial.target_world()
-        target_rel = self.sim.world_to_base("right", target_w) - r.tip_pose[:3, 3]
-        wp = self.trial.current()
-        state = np.concatenate([
-            r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
-            [r.insertion_depth, lf.insertion_depth], target_rel,
-            [float(wp.is_pin), self.trial.state.done_fraction],
-        ])
-        pose = np.concatenate([
-            r.tip_pose[:3, 3], _quat(r.tip_pose[:3, :3]), lf.tip_pose[:3, 3], _quat(lf.tip_pose[:3, :3])
-        ])
-        return {
-            "observation.state": state.astype(F32),
-            "observation.sclera_force": np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32),
-            "observation.tip_force": np.concatenate([r.tip_force, lf.tip_force]).astype(F32),
-            "observation.joint_velocity": np.concatenate([r.qd, lf.qd]).astype(F32),
-            "observation.tip_pose": pose.astype(F32),
-            "observation.handle_wrench": self.handle_wrench.copy(),
-            "observation.pedal": self.pedal.copy(),
-        }
+        target_rel = (self.sim.world_to_base("right", self.trial.target_world())
+                      - obs.arms["right"].tip_pose[:3, 3])
+        return observation_dict(obs, target_rel, float(self.trial.current().is_pin),
+                                self.trial.state.done_fraction, self.handle_wrench, self.pedal)
 
     def _info(self, report: PairReport | None, events: dict[str, float]) -> dict[str, Any]:
         st = self.trial.state

@@ -23,18 +23,10 @@ from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError, InvalidActionError
 from sherlearn.params import ARMS, AllParams, SimParams
-from sherlearn.robot import ControlLoop, PairObservation, RobotBackend
-from sherlearn.ros.msgs import rot_to_quat
+from sherlearn.robot import ControlLoop, PairObservation, RobotBackend, observation_dict
 from sherlearn.safety import SafetyLayer, SafetyMode
 
 F32 = np.float32
-
-
-def _quat_wxyz(rot: NDArray[np.float64]) -> list[float]:
-    if not np.all(np.isfinite(rot)):
-        return [math.nan] * 4
-    x, y, z, w = rot_to_quat(rot)
-    return [w, x, y, z]
 
 
 class BackendEnv:
@@ -119,25 +111,11 @@ class BackendEnv:
 
     # ------------------------------------------------------------------ helpers
     def _observation(self, obs: PairObservation) -> dict[str, NDArray[np.float32]]:
-        r, lf = obs.arms["right"], obs.arms["left"]
         task = self.task
         target = np.asarray(task.get("target_rel_m", [math.nan] * 3), dtype=float)
-        state = np.concatenate([
-            r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
-            [r.insertion_depth, lf.insertion_depth], target,
-            [float(task.get("is_pin", math.nan)), float(task.get("progress", math.nan))],
-        ])
-        pose = np.concatenate([r.tip_pose[:3, 3], _quat_wxyz(r.tip_pose[:3, :3]),
-                               lf.tip_pose[:3, 3], _quat_wxyz(lf.tip_pose[:3, :3])])
-        return {
-            "observation.state": state.astype(F32),
-            "observation.sclera_force": np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32),
-            "observation.tip_force": np.concatenate([r.tip_force, lf.tip_force]).astype(F32),
-            "observation.joint_velocity": np.concatenate([r.qd, lf.qd]).astype(F32),
-            "observation.tip_pose": pose.astype(F32),
-            "observation.handle_wrench": self.handle_wrench.copy(),
-            "observation.pedal": self.pedal.copy(),
-        }
+        return observation_dict(obs, target, float(task.get("is_pin", math.nan)),
+                                float(task.get("progress", math.nan)), self.handle_wrench,
+                                self.pedal)
 
     def _info(self, report: Any, obs: PairObservation | None = None) -> dict[str, Any]:
         task = self.task

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.robot import quat_to_rot as quat_to_rot_wxyz
+from sherlearn.robot import quat_wxyz
 from sherlearn.ros.config import ArmTopics
 
 Array = NDArray[np.float64]
@@ -27,33 +29,13 @@ def msg_class(type_name: str) -> Any:
 
 # ------------------------------------------------------------------ rotations
 def quat_to_rot(x: float, y: float, z: float, w: float) -> Array:
-    """Unit quaternion (x, y, z, w) as ROS orders it -> (3, 3) rotation matrix."""
-    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    """Quaternion (x, y, z, w) as ROS orders it -> (3, 3) rotation (sherlearn.robot.quat_to_rot)."""
+    return quat_to_rot_wxyz(np.array([w, x, y, z]))
 
 
 def rot_to_quat(r: Array) -> tuple[float, float, float, float]:
-    """(3, 3) rotation -> (x, y, z, w), w >= 0 (Shepperd's method)."""
-    t = float(np.trace(r))
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        w, x, y, z = 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        w, x, y, z = (r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s
-    elif r[1, 1] > r[2, 2]:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        w, x, y, z = (r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-        w, x, y, z = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
+    """(3, 3) rotation -> (x, y, z, w), w >= 0, as ROS orders it (sherlearn.robot.quat_wxyz)."""
+    w, x, y, z = quat_wxyz(np.asarray(r, dtype=float))
     return float(x), float(y), float(z), float(w)
 
 

@@ -45,9 +45,10 @@ from numpy.typing import NDArray
 from sherlearn.errors import ConfigError
 from sherlearn.features import state_index
 from sherlearn.params import ARMS
+from sherlearn.robot import quat_to_rot
 from sherlearn.teleop.bmac import BmacArm, BmacConfig
 from sherlearn.teleop.bmat import BmatArm, BmatConfig, PhantomSpec, SimulatedPhantom
-from sherlearn.teleop.scripted import pivot_twist, quat_to_rot
+from sherlearn.teleop.scripted import pivot_twist
 from sherlearn.teleop.tremor import Tremor, TremorConfig
 
 Array = NDArray[np.float64]

@@ -20,20 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.features import state_index
+from sherlearn.robot import quat_to_rot
 
 F32 = np.float32
 _T = state_index("target_dx")
 _DEPTH_R = state_index("right_insertion_depth")
 _DEPTH_L = state_index("left_insertion_depth")
-
-
-def quat_to_rot(q: NDArray[np.floating]) -> NDArray[np.float64]:
-    w, x, y, z = (float(v) for v in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def pivot_twist(v_tip_b: NDArray[np.float64], force_b: NDArray[np.floating], depth: float,

@@ -26,8 +26,8 @@ from scipy.spatial.transform import Rotation
 
 from sherlearn.errors import SherlearnError
 from sherlearn.params import ARMS
+from sherlearn.robot import quat_to_rot
 from sherlearn.teleop.bmat import BmatArm, BmatConfig, DeviceSample
-from sherlearn.teleop.scripted import quat_to_rot
 
 Array = NDArray[np.float64]
 
