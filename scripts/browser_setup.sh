@@ -10,7 +10,5 @@ if ! command -v apt-get >/dev/null 2>&1; then
   echo "browser_setup.sh: no apt-get; install Chromium by hand for the HTML report test" >&2
   exit 0
 fi
-SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get -o DPkg::Lock::Timeout=600 update -qq
-$SUDO apt-get -o DPkg::Lock::Timeout=600 install -y -qq --no-install-recommends chromium >/dev/null
+. "$(dirname "$0")/apt_install.sh"
+apt_install chromium

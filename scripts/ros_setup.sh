@@ -22,11 +22,9 @@ if ! command -v roscore >/dev/null 2>&1 || [ ! -d "$DIST/rospy" ] || [ ! -d "$DI
     echo "ros_setup.sh: no apt-get here; install ROS 1 (ros-core, rospy) by hand or set SHERLEARN_SKIP_ROS=1" >&2
     exit 1
   fi
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  export DEBIAN_FRONTEND=noninteractive
-  $SUDO apt-get -o DPkg::Lock::Timeout=600 update -qq
+  . scripts/apt_install.sh
   # shellcheck disable=SC2086
-  $SUDO apt-get -o DPkg::Lock::Timeout=600 install -y -qq --no-install-recommends $APT_PKGS >/dev/null
+  apt_install $APT_PKGS
 fi
 
 if ! "$PY" -c 'import rospkg, catkin_pkg, yaml, netifaces' >/dev/null 2>&1; then
