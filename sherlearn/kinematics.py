@@ -121,12 +121,7 @@ class SherKinematics:
 
     def body_jacobian(self, q: Array) -> Array:
         """Eq. (4): the (6, 5) body Jacobian J_SB(q), V^b = J_SB q_dot, rows (v, w) in {B}."""
-        jac = np.empty((6, 5))
-        tail = self.home.copy()
-        for i in range(4, -1, -1):
-            tail = twist_exp(self.twists[i], float(q[i])) @ tail
-            jac[:, i] = adjoint_inv(tail) @ self.twists[i]
-        return jac
+        return self.forward_and_jacobian(q)[1]
 
     def body_jacobian_closed_form(self, q: Array) -> Array:
         r"""The same J_SB(q) as :meth:`body_jacobian`, in closed form for SHER's structure.
@@ -141,7 +136,8 @@ class SherKinematics:
         return _closed_jacobian(float(q[3]), float(q[4]) + self.pitch_offset, self.tool_length)
 
     def forward_and_jacobian(self, q: Array) -> tuple[Array, Array]:
-        """Both at once (the Jacobian's last product is g_SB itself)."""
+        """g_SB(q) and J_SB(q) at once: Eq. (4) builds the products e^{xi_i th_i}...g_SB(0)
+        from the last joint back, and the last of them is Eq. (1)'s g_SB itself."""
         jac = np.empty((6, 5))
         tail = self.home.copy()
         for i in range(4, -1, -1):

@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     import sherlearn.env  # noqa: F401 - registers the environment
     from sherlearn.errors import ConfigError
+    from sherlearn.rollout import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     if args.episodes < 1:
@@ -41,21 +42,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'seed':>5} {'success':>8} {'time_s':>7} {'right_max_mN':>13} {'left_max_mN':>12}  order")
     for k in tqdm(range(args.episodes), desc="trials", leave=False):
         seed = args.seed + k
-        obs, info = env.reset(seed=seed)
-        policy.reset()
-        trace = []
-        while True:
-            obs, _, term, trunc, info = env.step(policy(obs))
-            f = info["true_sclera_force"]
-            trace.append([info["time_s"], *(f["right"] * 1e3), *(f["left"] * 1e3)])
-            if term or trunc:
-                break
-        tr = np.array(trace)
+        ep = run_episode(env, policy, seed=seed)
+        a = ep.arrays()
+        tr = np.column_stack([a["time_s"], a["true_sclera_force"] * 1e3])  # t, R Fx Fy, L Fx Fy
         row = {
-            "seed": seed, "success": bool(info["success"]), "time_s": round(info["time_s"], 2),
+            "seed": seed, "success": ep.success, "time_s": round(ep.completion_time_s, 2),
             "right_max_mN": float(np.hypot(tr[:, 1], tr[:, 2]).max()),
             "left_max_mN": float(np.hypot(tr[:, 3], tr[:, 4]).max()),
-            "order": list(info["vessel_order"]),
+            "order": list(ep.vessel_order),
         }
         rows.append(row)
         traces.append(tr)

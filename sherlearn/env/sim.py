@@ -77,7 +77,6 @@ class Truth:
     tip_world: dict[str, Array]
     retina_penetration: float
     pin_penetration: Array
-    pins_world: Array
     eye_rotation_rad: float
 
 
@@ -91,7 +90,6 @@ class _Arm:
         self.dadr = np.array([m.jnt_dofadr[j] for j in jids])
         self.act = np.array([m.actuator(f"{arm}/{n}").id for n in names])
         self.act_ff = np.array([m.actuator(f"{arm}/{n}_ff").id for n in names])
-        self.ctrl = np.concatenate([self.act, self.act_ff])
         self.q0 = int(self.qadr[0])
         self.d0 = int(self.dadr[0])
         ins, px, py = (m.joint(f"{arm}/{n}").id for n in ("insertion", "port_x", "port_y"))
@@ -319,7 +317,6 @@ class SimPair:
             tip_world={a: d.site_xpos[self.arms[a].tip_site].copy() for a in ARMS},
             retina_penetration=self._retina_pen,
             pin_penetration=self._pin_pen.copy(),
-            pins_world=d.site_xpos[self.pin_sites].copy(),
             eye_rotation_rad=float(np.linalg.norm(qe)),
         )
         return self._truth

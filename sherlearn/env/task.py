@@ -26,8 +26,6 @@ HOVER_GAP_M = 0.0003
 """Gap between the tip's surface and the retina while following a vessel [m]."""
 REACH_TOL_M = 0.0003
 """A waypoint counts as reached within this distance [m]."""
-RETURN_TOL_M = 0.0005
-"""Final return to the intersection within this distance [m]."""
 
 
 @dataclass(frozen=True)
@@ -50,8 +48,12 @@ class TrialState:
     retina_contacts: int = 0
     in_retina_contact: bool = False
     tracking_error_m: list[float] = field(default_factory=list)
-    returned: bool = False
     left_eye: bool = False
+
+    @property
+    def returned(self) -> bool:
+        """Back at the intersection after the last vessel: the last waypoint was reached."""
+        return self.index >= len(self.waypoints)
 
     @property
     def done_fraction(self) -> float:
@@ -138,10 +140,6 @@ class VesselTrial:
             if reached:
                 s.index += 1
                 ev["waypoint"] = 1.0
-        if s.index >= len(s.waypoints) and not s.returned:
-            home = rot @ s.waypoints[0].eye_pos
-            if np.linalg.norm(tip - home) < RETURN_TOL_M:
-                s.returned = True
         return ev
 
     def _vessel_distance(self, tip_world: Array, rot: Array, vessel: str) -> float:

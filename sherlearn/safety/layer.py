@@ -39,6 +39,7 @@ from sherlearn.safety.qp import (
 
 Array = NDArray[np.float64]
 _ZERO2 = np.zeros(2)
+_ZERO2.flags.writeable = False  # shared by reports: nobody may write into it
 
 
 class SafetyMode(enum.StrEnum):
