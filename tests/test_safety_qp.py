@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from sherlearn.kinematics import SherKinematics
@@ -97,6 +97,8 @@ def states(draw):
 
 @settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
 @given(states())
+@example((np.array([0.0, 0.0, 0.0, -0.40718107, 0.0]), np.array([-0.1109751, 0.04565662]), 0.003,
+          np.array([0.0, 0.01839793, 0.0, 0.30571602, -0.92456543, -0.19634954])))
 def test_qp_invariants_over_random_states_and_commands(sample) -> None:
     q, force, depth, twist = sample
     arm = ArmSafety(ROBOT, SafetyConfig(mode=SafetyMode.BARRIER), DT)

@@ -124,6 +124,10 @@ _NO_ROWS = np.zeros((0, 5))
 _NO_RHS = np.zeros(0)
 _SENSE = {n: np.zeros(n, dtype=np.intc) for n in range(5, 12)}
 _LOWER_INF = np.full(8, -1e30)
+_PRIMAL_TOL = 1e-9
+"""daqp's feasibility tolerance. Its default (1e-6) let a barrier row in newtons end 3.6e-7 N
+outside (a hypothesis counterexample, kept in tests/test_safety_qp.py); 1e-9 N costs one more
+active-set iteration at most (measured 3.56 -> 3.72 us per solve)."""
 
 
 class QPResult(NamedTuple):
@@ -143,7 +147,7 @@ def _solve_daqp(qp: JointQP) -> QPResult:
     sense = _SENSE.get(n)
     if sense is None:
         sense = np.zeros(n, dtype=np.intc)
-    x, _, flag, _ = daqp.solve(qp.P, qp.q, qp.G, upper, lower, sense)
+    x, _, flag, _ = daqp.solve(qp.P, qp.q, qp.G, upper, lower, sense, primal_tol=_PRIMAL_TOL)
     if flag == -1:
         return QPResult(None, "infeasible")
     if flag < 1 or not math.isfinite(float(x.sum())):
