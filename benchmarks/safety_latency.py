@@ -68,39 +68,41 @@ def time_layer(inputs, repeats: int = 3) -> np.ndarray:
 
 
 def build_qps(inputs):
-    """The right arm's QPs, exactly as the layer builds them (barrier mode)."""
+    """The right arm's QPs, exactly as the layer builds them (barrier mode), copied from its
+    buffers when it solves them."""
     from sherlearn.safety import SafetyLayer
-    from sherlearn.safety import qp as qpmod
+    from sherlearn.safety.qp import JointQP
 
+    layer = SafetyLayer("barrier", 0.01)
+    arm = layer.arms["right"]
     built = []
-    orig = qpmod.build_joint_qp
+    solve = arm._solve
 
-    def spy(*a, **k):
-        prob = orig(*a, **k)
-        built.append(prob)
-        return prob
+    def spy(rows: int):
+        b = arm._buf
+        built.append(JointQP(b.P.copy(), b.c.copy(), b.G[:rows].copy(),
+                             b.upper[5 : 5 + rows].copy(), b.lower[:5].copy(),
+                             b.upper[:5].copy()))
+        return solve(rows)
 
-    import sherlearn.safety.layer as layer_mod
-
-    layer_mod.build_joint_qp = spy
-    try:
-        layer = SafetyLayer("barrier", 0.01)
-        for nominal, readings, t in inputs:
-            layer.tick(nominal, readings, t)
-    finally:
-        layer_mod.build_joint_qp = orig
-    return built[0::2]  # right arm
+    arm._solve = spy
+    for nominal, readings, t in inputs:
+        layer.tick(nominal, readings, t)
+    return built
 
 
 def time_solvers(qps) -> dict[str, np.ndarray]:
     import qpsolvers
 
-    from sherlearn.safety.qp import solve_joint_qp
+    from sherlearn.safety.qp import solve_daqp, solve_joint_qp
 
     res = {"daqp (direct, ours)": []}
-    for p in qps:
+    for p in qps:  # the layer's call: bounds and rows in one vector, from its buffers
+        m = p.h.shape[0]
+        upper, lower = np.concatenate((p.ub, p.h)), np.concatenate((p.lb, np.full(m, -1e30)))
+        sense = np.zeros(5 + m, dtype=np.intc)
         t0 = time.perf_counter()
-        solve_joint_qp(p, "daqp")
+        solve_daqp(p.P, p.q, p.G, upper, lower, sense)
         res["daqp (direct, ours)"].append(time.perf_counter() - t0)
     for name in qpsolvers.available_solvers:
         key = f"qpsolvers:{name}"

@@ -27,15 +27,10 @@ from numpy.typing import NDArray
 from sherlearn.errors import ConfigError
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS, SCLERA_LIMIT_N, SherParams
+from sherlearn.safety import kernel
 from sherlearn.safety.afc import AfcAxis, AfcConfig, hybrid_twist
 from sherlearn.safety.command import SafeCommand, mint
-from sherlearn.safety.qp import (
-    BarrierInput,
-    barrier_rows,
-    build_joint_qp,
-    joint_bounds,
-    solve_joint_qp,
-)
+from sherlearn.safety.qp import JointQP, QPResult, solve_daqp, solve_joint_qp
 
 Array = NDArray[np.float64]
 _ZERO2 = np.zeros(2)
@@ -173,7 +168,25 @@ class ArmSafety:
         self._q_min, self._q_max = robot.q_soft_min, robot.q_soft_max
         self._qd_max, self._qdd_max = robot.qd_max, robot.qdd_max
         self.axes = (AfcAxis(config.afc), AfcAxis(config.afc))
+        self._buf = kernel.Buffers()
+        self._buf.limits[:] = (self._q_min, self._q_max, self._qd_max, self._qdd_max)
+        sc = self._buf.scalars
+        sc[kernel.S_DT], sc[kernel.S_DAMPING] = dt_s, config.damping
+        sc[kernel.S_LENGTH], sc[kernel.S_PITCH_OFFSET] = self.kin.tool_length, self.kin.pitch_offset
+        sc[kernel.S_LIMIT] = config.limit_n - config.margin_n
+        sc[kernel.S_ENGAGE] = config.engage_ratio * sc[kernel.S_LIMIT]
+        sc[kernel.S_BARRIER] = float(config.mode is SafetyMode.BARRIER)
         self.reset()
+
+    def _solve(self, rows: int) -> QPResult:
+        """The QP that :func:`kernel.prepare` left in the buffers (the same matrices
+        :func:`~sherlearn.safety.qp.build_joint_qp` builds, tests/test_safety_kernel.py)."""
+        b, n = self._buf, 5 + rows
+        if self.config.solver == "daqp":
+            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n])
+        qp = JointQP(b.P.copy(), b.c.copy(), b.G[:rows].copy(), b.upper[5:n].copy(),
+                     b.lower[:5].copy(), b.upper[:5].copy())
+        return solve_joint_qp(qp, self.config.solver)
 
     def reset(self) -> None:
         for ax in self.axes:
@@ -216,7 +229,6 @@ class ArmSafety:
                               f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
         fx, fy = float(force[0]), float(force[1])
 
-        jac = self.kin.body_jacobian_closed_form(q)
         active = (False, False)
         f_d: Array = _ZERO2
         desired: Array
@@ -249,37 +261,23 @@ class ArmSafety:
             self._disturbance = (dx, dy)
         self._prev_force = (fx, fy)
 
-        lb, ub = joint_bounds(q, self._q_min, self._q_max, self._qd_max, self._qdd_max, self.dt)
-        barrier = None
-        if cfg.mode is SafetyMode.BARRIER:
-            limit = cfg.limit_n - cfg.margin_n
-            barrier = barrier_rows(jac, BarrierInput(force, np.array(self._disturbance), k_hat,
-                                                     depth, limit, cfg.engage_ratio * limit),
-                                   self.dt)
-        qp = build_joint_qp(jac, desired, self._weights, cfg.damping, lb, ub, barrier)
-        res = solve_joint_qp(qp, cfg.solver)
+        b = self._buf
+        sc = b.scalars
+        sc[kernel.S_K_HAT], sc[kernel.S_DEPTH] = k_hat, depth
+        sc[kernel.S_DIST_X], sc[kernel.S_DIST_Y] = self._disturbance
+        rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.jac, b.P, b.c,
+                              b.G, b.upper, b.lower)
+        res = self._solve(rows)
         if res.qd is None:
             fault = Fault.INFEASIBLE if res.status == "infeasible" else Fault.SOLVER_FAILURE
             self._prev_port_rate = (0.0, 0.0)
-            zero, rep = self._stop(fault, f"QP {res.status} ({qp.barrier_rows} barrier rows)",
-                                   nominal)
+            zero, rep = self._stop(fault, f"QP {res.status} ({rows} barrier rows)", nominal)
             self._prev_force = (fx, fy)
             return zero, rep
-        qd = np.minimum(np.maximum(res.qd, lb), ub)
-        applied = jac @ qd
-        self._prev_port_rate = (float(applied[0] - depth * applied[4]),
-                                float(applied[1] + depth * applied[3]))
-        barrier_on = qp.barrier_rows > 0 and bool((qp.G @ qd >= qp.h - 1e-9).any())
-        at_bound = bool(((qd >= ub - 1e-12) | (qd <= lb + 1e-12)).any())
-        correction = 0.0
-        if active[0] or active[1] or barrier_on or at_bound:
-            # What the robot would do with the nominal twist and no safety: the same weighted
-            # least squares, unconstrained. The correction is the weighted twist difference.
-            # (With nothing active the QP's optimum is that solution: the correction is 0.)
-            jw = jac * self._weights[:, None]
-            free = np.linalg.solve(qp.P, jw.T @ (self._weights * (self._scaling * nominal)))
-            err = self._weights * (jac @ (qd - free))
-            correction = math.sqrt(float(err @ err))
+        qd, applied, rate_x, rate_y, barrier_on, correction = kernel.finish(
+            res.qd, b.jac, b.P, b.G, b.upper, b.lower, rows, self._weights,
+            self._scaling * nominal, depth, active[0] or active[1])
+        self._prev_port_rate = (rate_x, rate_y)
         report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on, correction,
                            res.status, qd, applied, desired)
         return qd, report

@@ -122,8 +122,6 @@ def build_joint_qp(
 
 _NO_ROWS = np.zeros((0, 5))
 _NO_RHS = np.zeros(0)
-_SENSE = {n: np.zeros(n, dtype=np.intc) for n in range(5, 12)}
-_LOWER_INF = np.full(8, -1e30)
 _PRIMAL_TOL = 1e-9
 """daqp's feasibility tolerance. Its default (1e-6) let a barrier row in newtons end 3.6e-7 N
 outside (a hypothesis counterexample, kept in tests/test_safety_qp.py); 1e-9 N costs one more
@@ -135,19 +133,16 @@ class QPResult(NamedTuple):
     status: str  # "ok" | "infeasible" | "solver_failure"
 
 
-def _solve_daqp(qp: JointQP) -> QPResult:
-    """daqp called directly: the same solver qpsolvers wraps, without ~15 us of checks."""
-    m = qp.h.shape[0]
-    if m:
-        upper = np.concatenate((qp.ub, qp.h))
-        lower = np.concatenate((qp.lb, _LOWER_INF[:m]))
-    else:
-        upper, lower = qp.ub, qp.lb
-    n = upper.shape[0]
-    sense = _SENSE.get(n)
-    if sense is None:
-        sense = np.zeros(n, dtype=np.intc)
-    x, _, flag, _ = daqp.solve(qp.P, qp.q, qp.G, upper, lower, sense, primal_tol=_PRIMAL_TOL)
+def solve_daqp(P: Array, c: Array, G: Array, upper: Array, lower: Array,
+               sense: NDArray[np.intc]) -> QPResult:
+    """daqp called directly: the same solver qpsolvers wraps, without ~15 us of checks.
+    ``upper``/``lower``: the simple bounds on all variables, then the bounds of the rows of G."""
+    if (lower[: P.shape[0]] > upper[: P.shape[0]] + 1e-12).any():
+        return QPResult(None, "infeasible")
+    try:
+        x, _, flag, _ = daqp.solve(P, c, G, upper, lower, sense, primal_tol=_PRIMAL_TOL)
+    except Exception:  # noqa: BLE001 - reported as a solver failure
+        return QPResult(None, "solver_failure")
     if flag == -1:
         return QPResult(None, "infeasible")
     if flag < 1 or not math.isfinite(float(x.sum())):
@@ -162,13 +157,13 @@ def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
     any other name goes through ``qpsolvers.solve_qp(..., solver=name)``, e.g. ``"quadprog"``,
     ``"proxqp"``, ``"osqp"``, or ``"qpsolvers:daqp"`` for daqp through qpsolvers.
     """
+    if solver == "daqp":
+        m = qp.h.shape[0]
+        upper = np.concatenate((qp.ub, qp.h))
+        lower = np.concatenate((qp.lb, np.full(m, -1e30)))
+        return solve_daqp(qp.P, qp.q, qp.G, upper, lower, np.zeros(upper.shape[0], np.intc))
     if (qp.lb > qp.ub + 1e-12).any():
         return QPResult(None, "infeasible")
-    if solver == "daqp":
-        try:
-            return _solve_daqp(qp)
-        except Exception:  # noqa: BLE001 - reported as a solver failure
-            return QPResult(None, "solver_failure")
     solver = solver.removeprefix("qpsolvers:")
     g = qp.G if qp.G.shape[0] else None
     h = qp.h if qp.G.shape[0] else None
