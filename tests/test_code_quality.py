@@ -1,5 +1,5 @@
-"""The linters the project is configured with stay clean: ruff everywhere, mypy --strict on the
-safety layer and the kinematics (pyproject.toml)."""
+"""The linters the project is configured with stay clean: ruff everywhere, mypy on the package,
+--strict on the safety layer and the kinematics (pyproject.toml)."""
 
 import subprocess
 import sys
@@ -20,4 +20,9 @@ def test_ruff_is_clean() -> None:
 
 def test_mypy_strict_on_the_safety_layer_and_kinematics() -> None:
     res = run("mypy", "sherlearn/safety", "sherlearn/kinematics.py")
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_mypy_on_the_whole_package() -> None:
+    res = run("mypy", "sherlearn")
     assert res.returncode == 0, res.stdout + res.stderr

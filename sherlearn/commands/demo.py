@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot(traces: list[np.ndarray], path: Path) -> None:
+def _plot(traces: list[np.ndarray[Any, Any]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

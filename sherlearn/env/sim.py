@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.env import kernel
 from sherlearn.params import ARMS, ROBOTS, AllParams
 from sherlearn.robot import PairObservation
 from sherlearn.safety.command import SafeCommand, verify
@@ -35,11 +36,6 @@ from sherlearn.safety.command import SafeCommand, verify
 Array = NDArray[np.float64]
 VESSELS: tuple[str, ...] = ("red", "green", "blue", "yellow")
 HOME_Q = np.zeros(5)
-
-
-def _cross(a: Array, b: Array) -> Array:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
 
 
 def scene_path() -> Path:
@@ -136,7 +132,11 @@ class SimPair:
         self.intersection_site = m.site("intersection").id
         self.rng = np.random.default_rng(0)
         self._bias: dict[str, Array] = {a: np.zeros(5) for a in ARMS}
-        self._tip_force_world = {a: np.zeros(3) for a in ARMS}
+        self._tip_force = np.zeros((len(ARMS), 3))  # world frame, row per arm in ARMS order
+        self._tip_sites = np.array([self.arms[a].tip_site for a in ARMS])
+        self._tool_bodies = np.array([self.arms[a].tool_body for a in ARMS])
+        self._pin_pen = np.zeros(len(VESSELS))
+        self._retina_pen = 0.0
         self._reading: dict[str, ArmReading] = {}
         self._truth: Truth | None = None
         self._stamp = 0.0
@@ -185,7 +185,7 @@ class SimPair:
         sp = self.params.sensors
         for arm in ARMS:
             self._bias[arm] = np.asarray(self.rng.normal(0.0, sp.bias_sd_n, 5), dtype=float)
-            self._tip_force_world[arm][:] = 0.0
+        self._tip_force[:] = 0.0
         self.time_s = 0.0
         self._stamp = -1.0
         self._noise_buf: Array = np.empty((0, 11))
@@ -212,39 +212,13 @@ class SimPair:
 
     # ------------------------------------------------------------------ contact model
     def _contacts(self) -> None:
-        """Retina and pin penetration springs, applied to tool and eye for the next tick."""
+        """Retina and pin penetration springs, applied to tool and eye for the next tick
+        (:func:`sherlearn.env.kernel.contacts`: only the right tool can touch the pins)."""
         d, eye = self.data, self.params.eye
-        k = eye.retina_stiffness_npm
-        reach = eye.tip_radius_m
-        pins = d.site_xpos[self.pin_sites]
-        d.xfrc_applied[:] = 0.0
-        eye_torque = np.zeros(3)
-        self._retina_pen = 0.0
-        self._pin_pen = np.zeros(len(VESSELS))
-        for arm, a in self.arms.items():
-            tip = d.site_xpos[a.tip_site]
-            force = np.zeros(3)
-            dist = math.sqrt(float(tip @ tip))
-            pen = dist + reach - eye.retina_radius_m
-            if pen > 0.0:
-                force -= k * pen * tip / dist
-                if arm == "right":
-                    self._retina_pen = pen
-            if arm == "right":
-                off = tip - pins
-                dn = np.linalg.norm(off, axis=1)
-                ppen = eye.pin_radius_m + reach - dn
-                hit = ppen > 0.0
-                if hit.any():
-                    force += (k * ppen[hit] / np.maximum(dn[hit], 1e-9)) @ off[hit]
-                self._pin_pen = np.maximum(ppen, 0.0)
-            self._tip_force_world[arm] = force
-            if force.any():
-                com = d.xipos[a.tool_body]
-                d.xfrc_applied[a.tool_body, :3] = force
-                d.xfrc_applied[a.tool_body, 3:] = _cross(tip - com, force)
-                eye_torque -= _cross(tip, force)
-        d.xfrc_applied[self.eye_body, 3:] = eye_torque
+        self._retina_pen = kernel.contacts(
+            d.site_xpos, d.xipos, d.xfrc_applied, self._tip_sites, self._tool_bodies,
+            self.pin_sites, self.eye_body, eye.retina_stiffness_npm, eye.tip_radius_m,
+            eye.retina_radius_m, eye.pin_radius_m, self._tip_force, self._pin_pen)
         self._truth = None
 
     # ------------------------------------------------------------------ sensors
@@ -272,18 +246,14 @@ class SimPair:
             sd = sp.raw_noise_n / math.sqrt(sp.samples_per_update)
             z = self._noise()
         for i, (arm, a) in enumerate(self.arms.items()):
-            rot = d.site_xmat[a.tip_site].reshape(3, 3)
-            pose = np.eye(4)
-            pose[:3, :3] = a.base_rot_t @ rot
-            pose[:3, 3] = a.base_rot_t @ (d.site_xpos[a.tip_site] - a.base_pos)
+            pose = kernel.tool_frame(d.site_xpos, d.site_xmat, a.tip_site, a.base_pos,
+                                     a.base_rot_t)
             q = d.qpos[a.qadr]
             qd = d.qvel[a.dadr]
             if fresh:
-                meas: Array = np.empty(5)
-                meas[:2] = d.qfrc_passive[a.port_d : a.port_d + 2]
-                meas[2:] = rot.T @ self._tip_force_world[arm]
-                meas += self._bias[arm] + sd * z[5 * i : 5 * i + 5]
-                meas = np.round(meas / sp.resolution_n) * sp.resolution_n
+                meas = kernel.fbg(d.qfrc_passive, a.port_d, d.site_xmat, a.tip_site,
+                                  self._tip_force[i], self._bias[arm], z[5 * i : 5 * i + 5], sd,
+                                  sp.resolution_n)
                 depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
                 self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp)
             else:
@@ -291,6 +261,10 @@ class SimPair:
                 self._reading[arm] = ArmReading(q, qd, pose, old.sclera_force, old.tip_force,
                                                 old.insertion_depth, old.force_stamp_s)
         self._stamp = max(self._stamp, stamp)
+
+    def tip_force_world(self, arm: str) -> Array:
+        """(3,) contact force on the tool tip, world frame [N] (no sensor model)."""
+        return np.array(self._tip_force[ARMS.index(arm)], dtype=float)
 
     def reading(self, arm: str) -> ArmReading:
         return self._reading[arm]

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.env import kernel
 from sherlearn.env.sim import VESSELS, SimPair, Truth
 from sherlearn.params import EyeParams
 
@@ -134,7 +135,8 @@ class VesselTrial:
         if wp.vessel is not None:
             s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
         if s.index < len(s.waypoints):
-            reached = bool(np.linalg.norm(tip - rot @ wp.eye_pos) < REACH_TOL_M)
+            off = tip - rot @ wp.eye_pos
+            reached = math.sqrt(float(off @ off)) < REACH_TOL_M
             if wp.is_pin:
                 reached = wp.vessel in s.pins_touched
             if reached:
@@ -145,8 +147,6 @@ class VesselTrial:
     def _vessel_distance(self, tip_world: Array, rot: Array, vessel: str) -> float:
         """Distance from the tip, projected on the retina, to the vessel's polyline [m]."""
         p = rot.T @ tip_world
-        p = p * (self.eye.retina_radius_m / max(float(np.linalg.norm(p)), 1e-9))
+        p = p * (self.eye.retina_radius_m / max(math.sqrt(float(p @ p)), 1e-9))
         a, ab, ab2 = self._segments[vessel]
-        t = np.clip(((p - a) * ab).sum(axis=1) / ab2, 0.0, 1.0)
-        diff = a + t[:, None] * ab - p
-        return math.sqrt(float((diff * diff).sum(axis=1).min()))
+        return float(kernel.polyline_distance(p, a, ab, ab2))

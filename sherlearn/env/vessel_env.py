@@ -10,6 +10,7 @@ Observation: a dict of float32 vectors, the ``observation.*`` keys of
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -138,7 +139,8 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
 
     def _target_distance(self) -> float:
         tip = self.sim.truth().tip_world["right"]
-        return float(np.linalg.norm(self.trial.target_world() - tip))
+        off = self.trial.target_world() - tip
+        return math.sqrt(float(off @ off))
 
     def _reward(self, ev: dict[str, float], truth: Any) -> float:
         dist = self._target_distance()
@@ -168,7 +170,7 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
             "success": st.success,
             "time_s": self.sim.time_s,
             "true_sclera_force": {a: truth.sclera_force[a].copy() for a in ARMS},
-            "tip_force_norm": float(np.linalg.norm(self.sim._tip_force_world["right"])),
+            "tip_force_norm": float(np.linalg.norm(self.sim.tip_force_world("right"))),
             "eye_rotation_rad": truth.eye_rotation_rad,
             "events": events,
         }

@@ -75,7 +75,8 @@ class BCModel(nn.Module):
 
     def predict_normalised(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         x = torch.cat([self.norm(k, obs[k]) for k in self.cfg.inputs], dim=-1)
-        return self.net(x).reshape(*x.shape[:-1], self.cfg.chunk, self.action_dim)
+        out: torch.Tensor = self.net(x)
+        return out.reshape(*x.shape[:-1], self.cfg.chunk, self.action_dim)
 
     def predict(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, chunk, 12) nominal twists in SI units."""

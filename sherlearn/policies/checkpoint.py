@@ -62,10 +62,12 @@ class Normalizer(nn.Module):
         self.register_buffer(f"{self._name(key)}_std", std.clone())
 
     def mean(self, key: str) -> torch.Tensor:
-        return getattr(self, f"{self._name(key)}_mean")
+        mean: torch.Tensor = getattr(self, f"{self._name(key)}_mean")
+        return mean
 
     def std(self, key: str) -> torch.Tensor:
-        return getattr(self, f"{self._name(key)}_std") + self.eps
+        std: torch.Tensor = getattr(self, f"{self._name(key)}_std")
+        return std + self.eps
 
     def forward(self, key: str, x: torch.Tensor) -> torch.Tensor:
         return (x - self.mean(key)) / self.std(key)
@@ -118,7 +120,7 @@ def read_config(folder: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"{folder} is not a policy checkpoint (no {CONFIG}); train one with "
                               f"`sherlearn train --dataset DIR --policy bc --output {folder}`")
     try:
-        cfg = json.loads(path.read_text())
+        cfg: dict[str, Any] = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise CheckpointError(f"{path} is not valid JSON: {err}") from err
     if cfg.get("format") != FORMAT:

@@ -122,7 +122,7 @@ class LerobotModule(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         loss, info = self.policy.forward(self.normalise(batch))
-        return loss, {k: float(v) for k, v in (info or {}).items() if np.isscalar(v)}
+        return loss, {k: float(v) for k, v in (info or {}).items() if isinstance(v, int | float | np.number)}
 
 
 @dataclass

@@ -161,7 +161,8 @@ def default_scale(stats: dict[str, dict[str, Any]] | None) -> NDArray[np.float32
         return (bound * 0.25).astype(np.float32)
     std = np.asarray(stats[ACTION_KEY]["std"], dtype=np.float32)
     # 4 std of the demonstrations; components the demonstrator never used get a small range
-    return np.clip(np.maximum(4.0 * std, 0.02 * bound), 1e-6, bound).astype(np.float32)
+    out: NDArray[np.float32] = np.clip(np.maximum(4.0 * std, 0.02 * bound), 1e-6, bound).astype(np.float32)
+    return out
 
 
 def _sb3(algo: str) -> Any:
@@ -321,7 +322,7 @@ def train_rl(args: Any) -> RLReport:
     if start_step >= cfg.total_steps:
         raise ConfigError(f"{out} is already at step {start_step}; pass --steps > {start_step}")
 
-    class Count(BaseCallback):  # type: ignore[misc]
+    class Count(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             from tqdm import tqdm

@@ -171,7 +171,8 @@ def _save(acc: Any, output: Path, config: dict[str, Any], module: nn.Module,
 
 
 def _unwrap_opt(opt: Any) -> torch.optim.Optimizer:
-    return getattr(opt, "optimizer", opt)
+    inner: torch.optim.Optimizer = getattr(opt, "optimizer", opt)
+    return inner
 
 
 def _restore(output: Path, module: nn.Module, opt: torch.optim.Optimizer, sched: Any

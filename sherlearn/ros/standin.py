@@ -170,7 +170,7 @@ class StandIn:
             "retina_contacts": st.retina_contacts,
             "tracking_error_m": st.tracking_error_m[-1] if st.tracking_error_m else None,
             "true_sclera_force": [float(v) for a in ARMS for v in truth.sclera_force[a]],
-            "tip_force_norm": float(np.linalg.norm(self.sim._tip_force_world["right"])),
+            "tip_force_norm": float(np.linalg.norm(self.sim.tip_force_world("right"))),
         }
 
     def spin(self, duration_s: float | None = None) -> int:

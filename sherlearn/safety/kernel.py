@@ -136,3 +136,12 @@ def finish(x: Array, jac: Array, P: Array, G: Array, upper: Array, lower: Array,
         err = weights * (jac @ (qd - free))
         correction = math.sqrt(err @ err)
     return qd, applied, rate_x, rate_y, barrier_on, correction
+
+
+@numba.njit(cache=True)
+def all_finite(a: Array) -> bool:
+    """No NaN or infinity in the 1-D array ``a``."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True

@@ -209,7 +209,7 @@ class ArmSafety:
         """One tick: nominal body twist (6,) [m/s, rad/s] -> joint velocities (5,)."""
         cfg = self.config
         nominal = np.asarray(nominal, dtype=float)
-        if nominal.shape != (6,) or not math.isfinite(float(nominal.sum())):  # NaN/inf propagate
+        if nominal.shape != (6,) or not kernel.all_finite(nominal):
             return self._stop(Fault.BAD_COMMAND,
                               f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
                               f"{nominal.shape}" + ("" if nominal.shape != (6,) else
@@ -218,8 +218,8 @@ class ArmSafety:
             return self._stop(Fault.STALE_FORCE, "no force reading", nominal)
         force = np.asarray(reading.sclera_force, dtype=float)
         q = np.asarray(reading.q, dtype=float)
-        if force.shape != (2,) or q.shape != (5,) or not math.isfinite(
-                float(force.sum() + q.sum())):
+        if (force.shape != (2,) or q.shape != (5,) or not kernel.all_finite(force)
+                or not kernel.all_finite(q)):
             return self._stop(Fault.STALE_FORCE, "force or joint reading missing or non-finite",
                               nominal)
         age = t_s - reading.force_stamp_s

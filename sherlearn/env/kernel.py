@@ -1,0 +1,122 @@
+"""The simulator's per-tick arithmetic outside MuJoCo, compiled (numba).
+
+Two calls per control tick, on MuJoCo's own ``mjData`` arrays (no copies):
+
+- :func:`contacts`: the retina and pin penetration springs of ``SimPair`` (see the module
+  docstring of :mod:`sherlearn.env.sim`), written to ``xfrc_applied`` for the next tick;
+- :func:`tool_frames` and :func:`fbg`: the tool-tip pose in each robot's base frame and the FBG
+  measurement model (bias, averaged noise, resolution).
+
+They were ~60 small numpy calls per tick in Python, more time than ten physics steps' worth of
+their own arithmetic; ``tests/test_sim_kernel.py`` pins them to the plain numpy formulas.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@numba.njit(cache=True)
+def contacts(site_xpos: Array, xipos: Array, xfrc: Array, tip_sites: IntArray,
+             tool_bodies: IntArray, pin_sites: IntArray, eye_body: int, stiffness: float,
+             reach: float, retina_radius: float, pin_radius: float, tip_force: Array,
+             pin_pen: Array) -> float:
+    """Penetration springs: tip_force (2, 3) world forces on the tools, pin_pen (n_pins,) for the
+    right tool (arm 0); the right tool's retina penetration is returned. Only arm 0 (right, the
+    task's tool) can touch the pins."""
+    xfrc[:, :] = 0.0
+    tx = ty = tz = 0.0  # torque on the eye
+    retina_pen = 0.0
+    for arm in range(tip_sites.shape[0]):
+        px, py, pz = (site_xpos[tip_sites[arm], 0], site_xpos[tip_sites[arm], 1],
+                      site_xpos[tip_sites[arm], 2])
+        fx = fy = fz = 0.0
+        dist = math.sqrt(px * px + py * py + pz * pz)
+        pen = dist + reach - retina_radius
+        if pen > 0.0:
+            s = stiffness * pen / dist
+            fx, fy, fz = fx - s * px, fy - s * py, fz - s * pz
+            if arm == 0:
+                retina_pen = pen
+        if arm == 0:
+            for k in range(pin_sites.shape[0]):
+                ox = px - site_xpos[pin_sites[k], 0]
+                oy = py - site_xpos[pin_sites[k], 1]
+                oz = pz - site_xpos[pin_sites[k], 2]
+                dn = math.sqrt(ox * ox + oy * oy + oz * oz)
+                ppen = pin_radius + reach - dn
+                if ppen > 0.0:
+                    s = stiffness * ppen / max(dn, 1e-9)
+                    fx, fy, fz = fx + s * ox, fy + s * oy, fz + s * oz
+                pin_pen[k] = max(ppen, 0.0)
+        tip_force[arm, 0], tip_force[arm, 1], tip_force[arm, 2] = fx, fy, fz
+        if fx != 0.0 or fy != 0.0 or fz != 0.0:
+            b = tool_bodies[arm]
+            rx, ry, rz = px - xipos[b, 0], py - xipos[b, 1], pz - xipos[b, 2]
+            xfrc[b, 0], xfrc[b, 1], xfrc[b, 2] = fx, fy, fz
+            xfrc[b, 3] = ry * fz - rz * fy
+            xfrc[b, 4] = rz * fx - rx * fz
+            xfrc[b, 5] = rx * fy - ry * fx
+            tx -= py * fz - pz * fy
+            ty -= pz * fx - px * fz
+            tz -= px * fy - py * fx
+    xfrc[eye_body, 3], xfrc[eye_body, 4], xfrc[eye_body, 5] = tx, ty, tz
+    return retina_pen
+
+
+@numba.njit(cache=True)
+def tool_frame(site_xpos: Array, site_xmat: Array, tip_site: int, base_pos: Array,
+               base_rot_t: Array) -> Array:
+    """(4, 4) tool-tip frame {B} in the robot's base frame {S}."""
+    pose = np.zeros((4, 4))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += base_rot_t[i, k] * site_xmat[tip_site, 3 * k + j]
+            pose[i, j] = acc
+        acc = 0.0
+        for k in range(3):
+            acc += base_rot_t[i, k] * (site_xpos[tip_site, k] - base_pos[k])
+        pose[i, 3] = acc
+    pose[3, 3] = 1.0
+    return pose
+
+
+@numba.njit(cache=True)
+def fbg(qfrc_passive: Array, port_dof: int, site_xmat: Array, tip_site: int,
+        tip_force_world: Array, bias: Array, noise: Array, noise_sd: float,
+        resolution: float) -> Array:
+    """(5,) FBG reading: sclera F_x, F_y then tip force, in {B}, with bias, averaged noise and
+    resolution (round half to even, as numpy.round)."""
+    out = np.empty(5)
+    out[0], out[1] = qfrc_passive[port_dof], qfrc_passive[port_dof + 1]
+    for j in range(3):  # rot^T f
+        out[2 + j] = (site_xmat[tip_site, j] * tip_force_world[0]
+                      + site_xmat[tip_site, 3 + j] * tip_force_world[1]
+                      + site_xmat[tip_site, 6 + j] * tip_force_world[2])
+    for i in range(5):
+        out[i] = np.round((out[i] + (bias[i] + noise_sd * noise[i])) / resolution) * resolution
+    return out
+
+
+@numba.njit(cache=True)
+def polyline_distance(p: Array, a: Array, ab: Array, ab2: Array) -> float:
+    """Distance from point p (3,) to the polyline of segments a[k] + t ab[k], t in [0, 1]."""
+    best = math.inf
+    for k in range(a.shape[0]):
+        t = ((p[0] - a[k, 0]) * ab[k, 0] + (p[1] - a[k, 1]) * ab[k, 1]
+             + (p[2] - a[k, 2]) * ab[k, 2]) / ab2[k]
+        t = min(max(t, 0.0), 1.0)
+        dx = a[k, 0] + t * ab[k, 0] - p[0]
+        dy = a[k, 1] + t * ab[k, 1] - p[1]
+        dz = a[k, 2] + t * ab[k, 2] - p[2]
+        best = min(best, dx * dx + dy * dy + dz * dz)
+    return math.sqrt(best)
