@@ -52,7 +52,8 @@ class Buffers:
 def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Array,
             s: Array, jac: Array, P: Array, c: Array, G: Array, upper: Array,
             lower: Array) -> int:
-    """Jacobian, joint bounds, barrier rows and QP matrices; returns the barrier row count."""
+    """Jacobian, joint bounds, barrier rows and QP matrices; returns the barrier row count, or
+    -1 when the joint bounds leave no velocity (lower > upper: the QP is infeasible)."""
     dt = s[S_DT]
     # body_jacobian_closed_form
     ca, sa = math.cos(q[3]), math.sin(q[3])
@@ -70,6 +71,8 @@ def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Arra
         v, a = limits[2, i], limits[3, i]
         upper[i] = min(v, math.sqrt(2.0 * a * up) if up > 0.0 else 0.0, up / dt)
         lower[i] = max(-v, -math.sqrt(2.0 * a * dn) if dn > 0.0 else 0.0, -dn / dt)
+        if lower[i] > upper[i] + 1e-12:
+            return -1
     # build_joint_qp: P = (W J)^T (W J) + damping I, c = -(W J)^T (W twist)
     for i in range(5):
         acc_c = 0.0

@@ -182,8 +182,9 @@ class ArmSafety:
         """The QP that :func:`kernel.prepare` left in the buffers (the same matrices
         :func:`~sherlearn.safety.qp.build_joint_qp` builds, tests/test_safety_kernel.py)."""
         b, n = self._buf, 5 + rows
-        if self.config.solver == "daqp":
-            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n])
+        if self.config.solver == "daqp":  # bounds already checked by kernel.prepare
+            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n],
+                              check_bounds=False)
         qp = JointQP(b.P.copy(), b.c.copy(), b.G[:rows].copy(), b.upper[5:n].copy(),
                      b.lower[:5].copy(), b.upper[:5].copy())
         return solve_joint_qp(qp, self.config.solver)
@@ -267,11 +268,12 @@ class ArmSafety:
         sc[kernel.S_DIST_X], sc[kernel.S_DIST_Y] = self._disturbance
         rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.jac, b.P, b.c,
                               b.G, b.upper, b.lower)
-        res = self._solve(rows)
+        res = self._solve(rows) if rows >= 0 else QPResult(None, "infeasible")
         if res.qd is None:
             fault = Fault.INFEASIBLE if res.status == "infeasible" else Fault.SOLVER_FAILURE
             self._prev_port_rate = (0.0, 0.0)
-            zero, rep = self._stop(fault, f"QP {res.status} ({rows} barrier rows)", nominal)
+            why = f"{rows} barrier rows" if rows >= 0 else "joint bounds crossed: a joint is past its limit"
+            zero, rep = self._stop(fault, f"QP {res.status} ({why})", nominal)
             self._prev_force = (fx, fy)
             return zero, rep
         qd, applied, rate_x, rate_y, barrier_on, correction = kernel.finish(

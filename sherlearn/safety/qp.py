@@ -134,10 +134,11 @@ class QPResult(NamedTuple):
 
 
 def solve_daqp(P: Array, c: Array, G: Array, upper: Array, lower: Array,
-               sense: NDArray[np.intc]) -> QPResult:
+               sense: NDArray[np.intc], check_bounds: bool = True) -> QPResult:
     """daqp called directly: the same solver qpsolvers wraps, without ~15 us of checks.
-    ``upper``/``lower``: the simple bounds on all variables, then the bounds of the rows of G."""
-    if (lower[: P.shape[0]] > upper[: P.shape[0]] + 1e-12).any():
+    ``upper``/``lower``: the simple bounds on all variables, then the bounds of the rows of G;
+    crossed simple bounds are reported infeasible (``check_bounds=False``: checked already)."""
+    if check_bounds and (lower[: P.shape[0]] > upper[: P.shape[0]] + 1e-12).any():
         return QPResult(None, "infeasible")
     try:
         x, _, flag, _ = daqp.solve(P, c, G, upper, lower, sense, primal_tol=_PRIMAL_TOL)
