@@ -1,55 +1,104 @@
-"""Where the closed loop's time goes: cProfile over one scripted trial, grouped by stage.
+"""Where the closed loop's time goes: wall-clock time per stage of ``env.step``, scripted trials.
 
-    .venv/bin/python benchmarks/profile_tick.py
+Each stage's function is wrapped with a ``perf_counter`` pair (about 0.2 us per call, counted in
+the stage), which distorts far less than cProfile does: cProfile charges its hook to every Python
+call, so it inflated the Python stages against the C ones (mj_step, the numba kernels) and made
+the physics look like a fifth of the tick when it is a third or more.
+
+    .venv/bin/python benchmarks/profile_tick.py [--episodes 3]
 """
 
 from __future__ import annotations
 
-import cProfile
-import pstats
+import argparse
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import machine  # noqa: E402
 
-STAGES = {  # stage: (file suffix, function names)
-    "physics (mj_step x10)": ("~", ("<built-in method mujoco._functions.mj_step>",)),
-    "safety layer, both arms": ("safety/layer.py", ("tick",)),
-    "ports/retina/pins + FBG model": ("env/sim.py", ("_contacts", "_read_sensors")),
-    "task bookkeeping": ("env/task.py", ("update",)),
-    "observation + info dicts": ("env/vessel_env.py", ("_observation", "_info")),
-}
+
+def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    def wrapper(*a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            acc[key] = acc.get(key, 0.0) + time.perf_counter() - t0
+
+    return wrapper
+
+
+class _Mujoco:
+    """sherlearn.env.sim's view of the mujoco module, with mj_step timed."""
+
+    def __init__(self, mujoco: Any, acc: dict[str, float]) -> None:
+        self._m = mujoco
+        self.mj_step = _timed(acc, "physics (mj_step x10)", mujoco.mj_step)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._m, name)
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=3)
+    args = ap.parse_args()
+    import mujoco
+
+    import sherlearn.env.sim as simmod
     from sherlearn.env.vessel_env import VesselFollowingEnv
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     env = VesselFollowingEnv()
     pol = ScriptedSurgeon()
-    obs, _ = env.reset(seed=1)
-    actions = []
-    while True:
-        a = pol(obs)
-        actions.append(a)
-        obs, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            break
-    env.reset(seed=1)
-    prof = cProfile.Profile()
-    prof.enable()
-    for a in actions:
-        env.step(a)
-    prof.disable()
-    stats = pstats.Stats(prof)
-    total = sum(v[3] for k, v in stats.stats.items()
-                if k[2] == "step" and k[0].endswith("vessel_env.py"))
+    acc: dict[str, float] = {}
+    stages = (
+        (env.safety, "tick", "safety layer, both arms"),
+        (env.sim, "_contacts", "retina/pin contacts + FBG model"),
+        (env.sim, "_read_sensors", "retina/pin contacts + FBG model"),
+        (env.trial, "update", "task bookkeeping + reward"),
+        (env, "_reward", "task bookkeeping + reward"),
+        (env, "_observation", "observation + info dicts"),
+        (env, "_info", "observation + info dicts"),
+    )
+    obs, _ = env.reset(seed=100)  # warm-up: compiled kernels loaded, caches filled
+    for _ in range(200):
+        obs, *_ = env.step(pol(obs))
+    for obj, name, key in stages:
+        setattr(obj, name, _timed(acc, key, getattr(obj, name)))
+    simmod.mujoco = _Mujoco(mujoco, acc)  # type: ignore[assignment]
+    ticks, busy = 0, 0.0
+    try:
+        for seed in range(args.episodes):
+            obs, _ = env.reset(seed=seed)
+            while True:
+                act = pol(obs)
+                t0 = time.perf_counter()
+                obs, _, term, trunc, _ = env.step(act)
+                busy += time.perf_counter() - t0
+                ticks += 1
+                if term or trunc:
+                    break
+    finally:
+        simmod.mujoco = mujoco
+    # env.reset runs the sensor stages once per episode too: ~1 tick in 2000, left in
     print(f"machine: {machine()}")
-    print(f"{len(actions)} ticks, {total / len(actions) * 1e6:.0f} us per env.step under cProfile")
-    for name, (suffix, funcs) in STAGES.items():
-        cum = sum(v[3] for k, v in stats.stats.items() if k[2] in funcs and k[0].endswith(suffix))
-        print(f"  {name:32s} {cum / len(actions) * 1e6:7.0f} us  {100 * cum / total:5.1f} %")
+    per = busy / ticks * 1e6
+    print(f"{ticks} ticks, {per:.0f} us per env.step (wall clock), "
+          f"{1e6 / per / 100:.1f}x real time at 100 Hz control")
+    known = 0.0
+    order = ["physics (mj_step x10)", "safety layer, both arms", "retina/pin contacts + FBG model",
+             "task bookkeeping + reward", "observation + info dicts"]
+    for key in order:
+        us = acc.get(key, 0.0) / ticks * 1e6
+        known += us
+        print(f"  {key:34s} {us:6.1f} us  {100 * us / per:5.1f} %")
+    rest = per - known
+    print(f"  {'env.step glue (checks, loop, dicts)':34s} {rest:6.1f} us  {100 * rest / per:5.1f} %")
     return 0
 
 

@@ -30,13 +30,18 @@ SCRIPTS = {  # name: (arguments, what it measures)
 LINE = re.compile(r"ours=\S+.* peer=\S+.* ratio=\S+")
 
 
-def run(name: str, args: list[str]) -> tuple[list[str], float, int]:
+def run(name: str, args: list[str]) -> tuple[list[str], float, int, str]:
+    """Figure lines, wall seconds, exit status, and the full stdout."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, str(HERE / f"{name}.py"), *args], capture_output=True,
                           text=True, timeout=600)
     wall = time.perf_counter() - t0
     lines = [ln.strip() for ln in proc.stdout.splitlines() if LINE.search(ln)]
-    return lines, wall, proc.returncode
+    if proc.returncode:
+        err = (proc.stderr.strip().splitlines() or ["(no stderr)"])[-1]
+        print(f"  {name} exited {proc.returncode}: {err}", flush=True)
+        lines.append(f"(exit {proc.returncode}: {err[:160]})")
+    return lines, wall, proc.returncode, proc.stdout
 
 
 def main() -> int:
@@ -45,7 +50,7 @@ def main() -> int:
     for name in names:
         args, what = SCRIPTS.get(name, ([], ""))
         print(f"== {name} {' '.join(args)}", flush=True)
-        lines, wall, rc = run(name, args)
+        lines, wall, rc, _ = run(name, args)
         for ln in lines:
             print("  " + ln)
         rows.append((name, args, what, lines, wall, rc))
@@ -71,6 +76,11 @@ def main() -> int:
         for k, ln in enumerate(lines or ["(no figure printed)"]):
             out.append(f"| {cmd if k == 0 else ''} | {what if k == 0 else ''} | {ln} | "
                        f"{f'{wall:.0f}' if k == 0 else ''} | {rc if k == 0 else ''} |")
+    print("== profile_tick", flush=True)
+    _, _, prc, prof = run("profile_tick", [])
+    out += ["", "## Where the closed loop's time goes", "",
+            "`benchmarks/profile_tick.py` (wall clock per stage of `env.step`, same run):", "",
+            "```", *(prof.strip().splitlines() if prc == 0 else [f"(exit {prc})"]), "```"]
     (HERE / "README.md").write_text("\n".join(out) + "\n" + _NOTES)
     print(f"wrote {HERE / 'README.md'}")
     return 0
@@ -79,7 +89,7 @@ def main() -> int:
 _NOTES = """
 ## Other scripts
 
-- `profile_tick.py`: where the closed loop's time goes, by stage (cProfile).
+- `profile_tick.py`: where the closed loop's time goes, by stage (wall clock; table above).
 - `afc_tuning.py`: the K_f x Gamma sweep behind the AFC gains (sherlearn/safety/afc.py).
 - `teleop_conditions.py`: the four in-silico conditions, BMAC/BMAT x sitting/standing.
 """
