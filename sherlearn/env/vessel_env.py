@@ -93,8 +93,9 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         self.trial.reset(self.np_random)
         obs = self.loop.reset()
         self._steps = 0
-        self._prev_dist = self._target_distance()
-        return self._observation(obs), self._info(None, {})
+        target = self.trial.target_world()
+        self._prev_dist = self._target_distance(target)
+        return self._observation(obs, target), self._info(None, {})
 
     def step(
         self, action: NDArray[np.floating]
@@ -112,11 +113,13 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         self._steps += 1
         truth = self.sim.truth()
         events = self.trial.update(truth, obs.arms["right"].insertion_depth)
-        reward = self._reward(events, truth)
+        target = self.trial.target_world()  # the next waypoint, after this tick's update
+        reward = self._reward(events, truth, target)
         st = self.trial.state
         terminated = st.returned or st.left_eye
         truncated = self._steps >= self.max_steps and not terminated
-        return self._observation(obs), reward, terminated, truncated, self._info(report, events)
+        return (self._observation(obs, target), reward, terminated, truncated,
+                self._info(report, events))
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
@@ -137,24 +140,24 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
     def task_text(self) -> str:
         return vessel_order_text(self.trial.state.order)
 
-    def _target_distance(self) -> float:
-        tip = self.sim.truth().tip_world["right"]
-        off = self.trial.target_world() - tip
+    def _target_distance(self, target_world: NDArray[np.float64]) -> float:
+        off = target_world - self.sim.truth().tip_world["right"]
         return math.sqrt(float(off @ off))
 
-    def _reward(self, ev: dict[str, float], truth: Any) -> float:
-        dist = self._target_distance()
+    def _reward(self, ev: dict[str, float], truth: Any, target_world: NDArray[np.float64]) -> float:
+        dist = self._target_distance(target_world)
         progress = (self._prev_dist - dist) * 1000.0  # per mm towards the target
         self._prev_dist = dist
-        force = sum(float(np.sum(f**2)) for f in truth.sclera_force.values()) / 0.12**2
+        force = sum(float(f @ f) for f in truth.sclera_force.values()) / 0.12**2
         r = progress + ev["waypoint"] + 5.0 * ev["pin"] - 5.0 * ev["wrong_pin"]
         r -= 2.0 * ev["retina_contact"] + 0.05 * force
         if self.trial.state.success:
             r += 10.0
         return float(r)
 
-    def _observation(self, obs: PairObservation) -> dict[str, NDArray[np.float32]]:
-        target_rel = (self.sim.world_to_base("right", self.trial.target_world())
+    def _observation(self, obs: PairObservation,
+                     target_world: NDArray[np.float64]) -> dict[str, NDArray[np.float32]]:
+        target_rel = (self.sim.world_to_base("right", target_world)
                       - obs.arms["right"].tip_pose[:3, 3])
         return observation_dict(obs, target_rel, float(self.trial.current().is_pin),
                                 self.trial.state.done_fraction, self.handle_wrench, self.pedal)
