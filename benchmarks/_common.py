@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import platform
+import time
+from typing import Any
 
 import numpy as np
 
@@ -25,3 +27,20 @@ def machine() -> str:
 def line(figure: str, ours: float, peer: float, unit: str, peer_name: str) -> str:
     ratio = ours / peer if peer else float("nan")
     return f"{figure}: ours={ours:.4g} peer={peer:.4g} ratio={ratio:.3g}  [{unit}; peer: {peer_name}]"
+
+
+def timed_episodes(env: Any, policy: Any, seeds: range) -> tuple[int, float]:
+    """Run one episode per seed; (ticks, seconds spent inside env.step). The policy's own time
+    is left out."""
+    ticks, busy = 0, 0.0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        while True:
+            act = policy(obs)
+            t0 = time.perf_counter()
+            obs, _, term, trunc, _ = env.step(act)
+            busy += time.perf_counter() - t0
+            ticks += 1
+            if term or trunc:
+                break
+    return ticks, busy

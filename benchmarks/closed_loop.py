@@ -24,7 +24,7 @@ from pathlib import Path
 import mujoco
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import line, machine  # noqa: E402
+from _common import line, machine, timed_episodes  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ALOHA_PY = ROOT / ".bench" / "aloha" / "bin" / "python"
@@ -36,17 +36,7 @@ def ours(episodes: int = 3) -> tuple[float, float]:
 
     env = VesselFollowingEnv()
     pol = ScriptedSurgeon()
-    ticks, busy = 0, 0.0
-    for seed in range(episodes):
-        obs, _ = env.reset(seed=seed)
-        while True:
-            act = pol(obs)
-            t0 = time.perf_counter()
-            obs, _, term, trunc, _ = env.step(act)
-            busy += time.perf_counter() - t0
-            ticks += 1
-            if term or trunc:
-                break
+    ticks, busy = timed_episodes(env, pol, range(episodes))
     rate = ticks / busy
     return rate, rate * env.params.sim.control_dt_s
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import machine  # noqa: E402
+from _common import machine, timed_episodes  # noqa: E402
 
 
 def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -71,18 +71,8 @@ def main() -> int:
     for obj, name, key in stages:
         setattr(obj, name, _timed(acc, key, getattr(obj, name)))
     simmod.mujoco = _Mujoco(mujoco, acc)  # type: ignore[assignment]
-    ticks, busy = 0, 0.0
     try:
-        for seed in range(args.episodes):
-            obs, _ = env.reset(seed=seed)
-            while True:
-                act = pol(obs)
-                t0 = time.perf_counter()
-                obs, _, term, trunc, _ = env.step(act)
-                busy += time.perf_counter() - t0
-                ticks += 1
-                if term or trunc:
-                    break
+        ticks, busy = timed_episodes(env, pol, range(args.episodes))
     finally:
         simmod.mujoco = mujoco
     # env.reset runs the sensor stages once per episode too: ~1 tick in 2000, left in
