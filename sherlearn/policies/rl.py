@@ -14,7 +14,8 @@ demonstrations' nominal twists (scaled to the unit box) for ``warm_start_steps``
 
 Checkpoints: SB3's own ``save`` pickles; here only the policy's ``state_dict`` goes to
 safetensors (with the observation normalisation) and the rest to JSON. ``--resume`` restores the
-networks (actor, critics, targets), their optimizers and the step count, not the replay buffer.
+networks (actor, critics, targets), their optimizers, the step count and SAC's replay buffer
+(as tensors in the training state: SB3's own buffer files are pickles).
 """
 
 from __future__ import annotations
@@ -365,7 +366,9 @@ def train_rl(args: Any) -> RLReport:
         opt_meta[name] = meta
     if cfg.algo == "sac" and getattr(model, "log_ent_coef", None) is not None:
         tensors["sac.log_ent_coef"] = model.log_ent_coef.detach()
-    state = {"step": cfg.total_steps, "optimizers": opt_meta, "shield": asdict(shield)}
+    replay = _replay_to_flat(model, tensors)
+    state = {"step": cfg.total_steps, "optimizers": opt_meta, "shield": asdict(shield),
+             "replay": replay}
     ckpt.save_checkpoint(out, config, module, (tensors, state))
     (out / "train_log.json").write_text(json.dumps({"wall_s": wall, **shield.summary(),
                                                     "warm_start": warm}, indent=1))
@@ -409,6 +412,42 @@ def _resume_rl(out: Path, cfg: RLConfig, module: RLModule, model: Any) -> tuple[
     if "sac.log_ent_coef" in tensors:
         with torch.no_grad():
             model.log_ent_coef.copy_(tensors["sac.log_ent_coef"])
+    if meta.get("replay"):
+        _replay_from_flat(model, tensors, meta["replay"])
     model.num_timesteps = int(meta["step"])
     sh = ShieldStats(**{k: v for k, v in meta["shield"].items()})
     return int(meta["step"]), sh
+
+
+_REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _replay_to_flat(model: Any, tensors: dict[str, torch.Tensor]) -> dict[str, Any] | None:
+    """SAC's replay buffer (its filled rows) as tensors, without SB3's pickle; None for PPO."""
+    buf = getattr(model, "replay_buffer", None)
+    if buf is None:
+        return None
+    n = buf.buffer_size if buf.full else buf.pos
+    for name in _REPLAY_FIELDS:
+        arr = getattr(buf, name, None)
+        if isinstance(arr, np.ndarray):
+            tensors[f"replay.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:n]))
+    return {"rows": int(n), "pos": int(buf.pos), "full": bool(buf.full)}
+
+
+def _replay_from_flat(model: Any, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+    """Put a saved replay buffer back (the newest rows first if the new buffer is smaller)."""
+    buf = model.replay_buffer
+    rows = int(meta["rows"])
+    if meta["full"]:  # oldest first, so that the newest survive a smaller buffer
+        order = np.r_[np.arange(meta["pos"], rows), np.arange(0, meta["pos"])]
+    else:
+        order = np.arange(rows)
+    keep = order[-buf.buffer_size:]
+    for name in _REPLAY_FIELDS:
+        key = f"replay.{name}"
+        arr = getattr(buf, name, None)
+        if key in tensors and isinstance(arr, np.ndarray):
+            arr[: len(keep)] = tensors[key].numpy()[keep]
+    buf.full = len(keep) == buf.buffer_size
+    buf.pos = len(keep) % buf.buffer_size
