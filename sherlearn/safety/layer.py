@@ -182,9 +182,8 @@ class ArmSafety:
         """The QP that :func:`kernel.prepare` left in the buffers (the same matrices
         :func:`~sherlearn.safety.qp.build_joint_qp` builds, tests/test_safety_kernel.py)."""
         b, n = self._buf, 5 + rows
-        if self.config.solver == "daqp":  # bounds already checked by kernel.prepare
-            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n],
-                              check_bounds=False)
+        if self.config.solver == "daqp":  # crossed bounds were caught by kernel.prepare
+            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n])
         qp = JointQP(b.P.copy(), b.c.copy(), b.G[:rows].copy(), b.upper[5:n].copy(),
                      b.lower[:5].copy(), b.upper[:5].copy())
         return solve_joint_qp(qp, self.config.solver)

@@ -134,12 +134,11 @@ class QPResult(NamedTuple):
 
 
 def solve_daqp(P: Array, c: Array, G: Array, upper: Array, lower: Array,
-               sense: NDArray[np.intc], check_bounds: bool = True) -> QPResult:
+               sense: NDArray[np.intc]) -> QPResult:
     """daqp called directly: the same solver qpsolvers wraps, without ~15 us of checks.
-    ``upper``/``lower``: the simple bounds on all variables, then the bounds of the rows of G;
-    crossed simple bounds are reported infeasible (``check_bounds=False``: checked already)."""
-    if check_bounds and (lower[: P.shape[0]] > upper[: P.shape[0]] + 1e-12).any():
-        return QPResult(None, "infeasible")
+    ``upper``/``lower``: the simple bounds on all variables, then the bounds of the rows of G.
+    The caller makes sure the simple bounds do not cross (:func:`solve_joint_qp` checks;
+    the safety layer's ``kernel.prepare`` reports it)."""
     try:
         x, _, flag, _ = daqp.solve(P, c, G, upper, lower, sense, primal_tol=_PRIMAL_TOL)
     except Exception:  # noqa: BLE001 - reported as a solver failure
@@ -158,13 +157,13 @@ def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
     any other name goes through ``qpsolvers.solve_qp(..., solver=name)``, e.g. ``"quadprog"``,
     ``"proxqp"``, ``"osqp"``, or ``"qpsolvers:daqp"`` for daqp through qpsolvers.
     """
+    if (qp.lb > qp.ub + 1e-12).any():
+        return QPResult(None, "infeasible")
     if solver == "daqp":
         m = qp.h.shape[0]
         upper = np.concatenate((qp.ub, qp.h))
         lower = np.concatenate((qp.lb, np.full(m, -1e30)))
         return solve_daqp(qp.P, qp.q, qp.G, upper, lower, np.zeros(upper.shape[0], np.intc))
-    if (qp.lb > qp.ub + 1e-12).any():
-        return QPResult(None, "infeasible")
     solver = solver.removeprefix("qpsolvers:")
     g = qp.G if qp.G.shape[0] else None
     h = qp.h if qp.G.shape[0] else None
