@@ -81,9 +81,7 @@ def main() -> int:
     print(f"{ticks} ticks, {per:.0f} us per env.step (wall clock), "
           f"{1e6 / per / 100:.1f}x real time at 100 Hz control")
     known = 0.0
-    order = ["physics (mj_step x10)", "safety layer, both arms", "retina/pin contacts + FBG model",
-             "task bookkeeping + reward", "observation + info dicts"]
-    for key in order:
+    for key in ("physics (mj_step x10)", *dict.fromkeys(key for *_, key in stages)):
         us = acc.get(key, 0.0) / ticks * 1e6
         known += us
         print(f"  {key:34s} {us:6.1f} us  {100 * us / per:5.1f} %")
