@@ -3,8 +3,10 @@ dataset, ours (sherlearn.record.EpisodeWriter) beside lerobot's bare LeRobotData
 run, on the same frames.
 
 - ours: ``add_frame`` x 3000 + ``save_episode``, which includes what makes it crash-safe:
-  finalize + commit after every episode, and reopening the dataset (``LeRobotDataset.resume``)
-  before the next one; ``fast_save`` skips lerobot's ``embed_images`` (no images here).
+  closing the episode's parquet files + commit after every episode (state-only: one file per
+  episode, the same ``LeRobotDataset`` goes on, no reopen; the "reopen" line shows what is
+  left of one); ``fast_save`` skips lerobot's ``embed_images`` and hands
+  ``Dataset.from_dict`` Arrow columns (no images here).
 - peer: ``LeRobotDataset.create`` + ``add_frame`` x 3000 + ``save_episode`` per episode, one
   ``finalize`` at the end (a kill loses every episode of the session).
 - also shown: ours with ``fast_save=False`` (lerobot's own save path, still crash-safe).
@@ -151,12 +153,12 @@ def main() -> int:
         print(line(f"save_30s_episode_s{sfx}", o["save" + sfx], p["save" + sfx],
                    "s incl. our finalize+commit, lower is better, target <= 0.5",
                    "lerobot bare"))
-        print(f"#   ours: reopen before each next episode (LeRobotDataset.resume) "
+        print(f"#   ours: time to first frame of each next episode (reopen) "
               f"{o['reopen' + sfx]:.3f} s, inside write_fps{sfx}")
         print(line(f"write_fps_without_fast_save{sfx}", s["fps" + sfx], p["fps" + sfx],
-                   "frames/s; ours keeping lerobot's embed_images", "lerobot bare"))
+                   "frames/s; ours with lerobot's own from_dict + embed_images", "lerobot bare"))
         print(line(f"save_30s_episode_s_without_fast_save{sfx}", s["save" + sfx],
-                   p["save" + sfx], "s; ours keeping lerobot's embed_images", "lerobot bare"))
+                   p["save" + sfx], "s; ours with lerobot's own from_dict + embed_images", "lerobot bare"))
     return 0
 
 

@@ -186,20 +186,90 @@ def test_missing_and_corrupt_datasets_are_clear_errors(three: Path, tmp_path: Pa
         read_conditions(side)
 
 
-def test_fast_save_writes_the_same_table_as_lerobot(tmp_path: Path) -> None:
+def test_fast_save_writes_the_same_files_as_lerobot(tmp_path: Path) -> None:
     import pyarrow.parquet as pq
 
-    tables = []
+    files: list[dict[str, object]] = []
     for fast in (True, False):
         root = tmp_path / f"fast{fast}"
-        write(root, [40], fast_save=fast)
-        (path,) = (root / "data").rglob("*.parquet")
-        tables.append(pq.read_table(path))
-    assert tables[0].equals(tables[1])
-    # the schema metadata differ only by the random fingerprint ``datasets.map`` adds
-    metas = [json.loads(t.schema.metadata[b"huggingface"]) for t in tables]
-    metas[1].pop("fingerprint", None)
-    assert metas[0] == metas[1]
+        write(root, [40, 7, 25], fast_save=fast)
+        tables = {p.relative_to(root).as_posix(): pq.read_table(p)
+                  for p in sorted(root.rglob("*.parquet"))}
+        files.append({"tables": tables, "stats": json.loads((root / "meta/stats.json").read_text()),
+                      "info": json.loads((root / "meta/info.json").read_text())})
+    fast, stock = files
+    assert list(fast["tables"]) == list(stock["tables"])  # type: ignore[call-overload]
+    assert len([k for k in fast["tables"] if k.startswith("data/")]) == 3  # type: ignore[attr-defined]
+    for rel, table in fast["tables"].items():  # type: ignore[attr-defined]
+        other = stock["tables"][rel]  # type: ignore[index]
+        assert table.equals(other), rel
+        if rel.startswith("data/"):
+            # the schema metadata differ only by the random fingerprint ``datasets.map`` adds
+            metas = [json.loads(t.schema.metadata[b"huggingface"]) for t in (table, other)]
+            metas[1].pop("fingerprint", None)
+            assert metas[0] == metas[1], rel
+    assert fast["stats"] == stock["stats"] and fast["info"] == stock["info"]
+
+
+def test_arrow_columns_match_datasets_row_encoding() -> None:
+    import datasets
+
+    from sherlearn.record.dataset import _arrow_columns
+
+    feats = datasets.Features({
+        "v": datasets.List(datasets.Value("float32"), length=3),
+        "i": datasets.Value("int64"), "t": datasets.Value("float32"),
+        "s": datasets.Value("string")})
+    rng = np.random.default_rng(1)
+    mapping = {"v": rng.standard_normal((50, 3)),  # float64 in, float32 out, as datasets does
+               "i": np.arange(50), "t": rng.random(50).astype(np.float32), "s": ["x"] * 50}
+    a = datasets.Dataset.from_dict(_arrow_columns(mapping, feats), features=feats)
+    b = datasets.Dataset.from_dict(mapping, features=feats)
+    assert a.data.table.equals(b.data.table)
+    assert _arrow_columns(mapping, feats)["s"] is mapping["s"]  # not numeric: untouched
+
+
+def test_state_only_episodes_close_in_place(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No LeRobotDataset.resume between episodes; after each save, before finalize, plain
+    lerobot loads every saved episode (what a SIGKILL at that moment would leave)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    def no_resume(*a: object, **k: object) -> None:
+        raise AssertionError("a state-only writer must not reopen the dataset")
+
+    root = tmp_path / "ds"
+    w = EpisodeWriter.create(root, REPO)
+    monkeypatch.setattr(LeRobotDataset, "resume", no_resume)
+    for ep, n in enumerate((12, 30, 5)):
+        for fr in frames(n, seed=ep):
+            w.add_frame(fr, "t")
+        w.save_episode({"seed": ep})
+        check_dataset(root)
+        ds = LeRobotDataset(REPO, root=root)
+        assert ds.num_episodes == ep + 1 and len(ds) == sum((12, 30, 5)[: ep + 1])
+    w.finalize()
+    assert len(list((root / "data").rglob("*.parquet"))) == 3
+
+
+def test_resume_plain_lerobot_dataset_keeps_its_file(tmp_path: Path) -> None:
+    """A plain LeRobot dataset (lerobot's 100 MB files) is appended to in new files; its own
+    file is left byte for byte."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "plain"
+    ds = LeRobotDataset.create(repo_id=REPO, fps=100, root=root, features=dataset_features(),
+                               robot_type="sher_pair", use_videos=False)
+    for fr in frames(9):
+        ds.add_frame({**fr, "task": "plain"})
+    ds.save_episode()
+    ds.finalize()
+    (old,) = (root / "data").rglob("*.parquet")
+    before = old.read_bytes()
+    write(root, [6, 4], resume=True)
+    assert old.read_bytes() == before
+    loaded = load_dataset(root)
+    assert loaded.num_episodes == 3 and len(loaded) == 19
+    assert list(np.asarray(loaded.hf_dataset.with_format("numpy")["index"])) == list(range(19))
 
 
 def test_sidecar_is_json_with_conditions(three: Path) -> None:

@@ -16,20 +16,32 @@ The dataset on disk is always a plain LeRobot v3.0 dataset that
 Crash safety. lerobot keeps a ``ParquetWriter`` open across episodes and writes the parquet
 footers only in ``finalize()``; ``info.json`` is rewritten at every ``save_episode``. A process
 killed between the two leaves a dataset that does not load. So, by default
-(``checkpoint_every=1``), :meth:`EpisodeWriter.save_episode` finalizes the dataset after every
-saved episode and records a commit; the next episode reopens it with
-``LeRobotDataset.resume``. A SIGKILL while an episode is being recorded (nothing of it is on disk
-yet, apart from staged images) leaves every saved episode loadable as is. A SIGKILL inside the
+(``checkpoint_every=1``), :meth:`EpisodeWriter.save_episode` closes lerobot's parquet files after
+every saved episode and records a commit. How the files are closed:
+
+- state-only datasets: one data file and one episode-metadata file per episode (the dataset's
+  ``data_files_size_in_mb`` is set to :data:`ONE_FILE_PER_EPISODE_MB`, so lerobot's own
+  file-rotation rule starts a new file at every episode); after the save, lerobot's two
+  writers are closed (``DatasetWriter.close_writer``, ``LeRobotDatasetMetadata._close_writer``)
+  and the same ``LeRobotDataset`` goes on with the next episode, in a new file. No reopen.
+- datasets with images or video (or a lerobot without those two methods): the dataset is
+  finalized and the next episode reopens it with ``LeRobotDataset.resume`` (~0.5 s of metadata
+  loading, which ``prefetch`` moves to a background thread).
+
+A SIGKILL while an episode is being recorded (nothing of it is on disk yet, apart from staged
+images) leaves every saved episode loadable as is. A SIGKILL inside the
 short save window leaves files the commit does not list: :func:`recover` (which
 :meth:`EpisodeWriter.resume` runs first) rolls them back to the commit, and :func:`load_dataset`
 refuses such a dataset with a message that says so. Ctrl-C is deferred while an episode is saved.
 
-State-only saves. lerobot 0.6.1's ``save_episode`` spends most of its time in ``embed_images``, a
-per-row ``datasets.map`` that embeds image bytes, even when the dataset has no image feature (then
-it returns its input unchanged). With ``fast_save=True`` (default) and no image/video feature,
-that one call is skipped for the duration of our ``save_episode`` (see :func:`_skip_embed_images`);
-everything else is lerobot's own writer. ``tests/test_record_dataset.py`` checks that the parquet
-tables written either way are identical.
+State-only saves. lerobot 0.6.1's ``save_episode`` spends most of its time in two per-row Python
+loops that a dataset without images does not need: ``embed_images`` (a ``datasets.map`` that
+returns its input unchanged when there is no image feature) and ``datasets.Dataset.from_dict``
+encoding each numpy row of each column (``Features.encode_column``). With ``fast_save=True``
+(default) and no image/video feature, for the duration of our ``save_episode`` the first is
+skipped and the second gets its numeric columns as Arrow arrays, which ``datasets`` casts whole
+(see :func:`_fast_state_save`); everything else is lerobot's own writer.
+``tests/test_record_dataset.py`` checks that the parquet files written either way are identical.
 
 Heavy imports (lerobot, torch, datasets) happen inside the functions that need them.
 """
@@ -65,6 +77,9 @@ MICROSCOPE_KEY = "observation.images.microscope"
 _SNAPSHOT_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
 _TRACKED_DIRS = ("data", "meta/episodes", "videos")
 _LEROBOT_DEFAULT_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+#: ``data_files_size_in_mb`` of state-only datasets: below any file's size, so lerobot's rotation
+#: rule (``size + expected >= limit``) puts every episode in files of its own.
+ONE_FILE_PER_EPISODE_MB = 1e-6
 
 log = logging.getLogger(__name__)
 
@@ -339,27 +354,110 @@ def _defer_sigint() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+def _arrow_columns(mapping: Mapping[str, Any], features: Any) -> dict[str, Any]:
+    """``mapping``'s numeric numpy columns as Arrow arrays of the ``features``' own types.
+
+    ``datasets.Dataset.from_dict`` encodes a Python/numpy column row by row
+    (``Features.encode_column``) but casts an Arrow array as a whole (``cast_array_to_feature``);
+    for fixed-length float/int vectors both give the same table. Other columns pass unchanged.
+    """
+    import pyarrow as pa
+
+    schema = features.arrow_schema
+    out: dict[str, Any] = {}
+    for name, data in mapping.items():
+        typ = schema.field(name).type if name in schema.names else None
+        col = data
+        if isinstance(data, np.ndarray) and typ is not None:
+            if (pa.types.is_fixed_size_list(typ) and data.ndim == 2
+                    and data.shape[1] == typ.list_size and _numeric(typ.value_type)):
+                flat = data.astype(typ.value_type.to_pandas_dtype()).reshape(-1)
+                col = pa.FixedSizeListArray.from_arrays(pa.array(flat), type=typ)
+            elif data.ndim == 1 and _numeric(typ):
+                col = pa.array(data.astype(typ.to_pandas_dtype()))
+        out[name] = col
+    return out
+
+
+def _numeric(typ: Any) -> bool:
+    import pyarrow as pa
+
+    return bool(pa.types.is_floating(typ) or pa.types.is_integer(typ))
+
+
+class _DatasetsWithArrowColumns:
+    """Stands for the ``datasets`` module inside lerobot's ``dataset_writer`` during one save:
+    ``Dataset.from_dict`` gets its numeric columns as Arrow arrays; all else is ``datasets``."""
+
+    def __init__(self, module: Any) -> None:
+        self._module = module
+        real = module.Dataset
+
+        class Dataset:
+            @staticmethod
+            def from_dict(mapping: Mapping[str, Any], features: Any = None,
+                          **kwargs: Any) -> Any:
+                if features is not None:
+                    mapping = _arrow_columns(mapping, features)
+                return real.from_dict(mapping, features=features, **kwargs)
+
+            def __getattr__(self, name: str) -> Any:  # pragma: no cover - not used by lerobot
+                return getattr(real, name)
+
+        self.Dataset = Dataset
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._module, name)
+
+
 @contextlib.contextmanager
-def _skip_embed_images(enabled: bool) -> Iterator[None]:
-    """Skip lerobot's ``embed_images`` (a no-op without image features) during one save.
+def _fast_state_save(enabled: bool) -> Iterator[None]:
+    """During one save of a dataset without images: skip lerobot's ``embed_images`` (a no-op
+    then, but a per-row ``datasets.map``), and hand ``Dataset.from_dict`` Arrow columns.
 
     Guarded: only where ``lerobot.datasets.dataset_writer`` still calls a module-level
-    ``embed_images``; otherwise lerobot's own path runs unchanged.
+    ``embed_images`` and ``datasets.Dataset.from_dict``; otherwise lerobot's own path runs
+    unchanged. ``tests/test_record_dataset.py`` checks that the files are the same either way.
     """
     if not enabled:
         yield
         return
+    import datasets
     from lerobot.datasets import dataset_writer
 
     original = getattr(dataset_writer, "embed_images", None)
-    if original is None or getattr(original, "__name__", "") != "embed_images":
+    if (original is None or getattr(original, "__name__", "") != "embed_images"
+            or getattr(dataset_writer, "datasets", None) is not datasets):
         yield
         return
     dataset_writer.embed_images = lambda ds: ds
+    dataset_writer.datasets = _DatasetsWithArrowColumns(datasets)
     try:
         yield
     finally:
         dataset_writer.embed_images = original
+        dataset_writer.datasets = datasets
+
+
+def _state_only(features: Mapping[str, Mapping[str, Any]]) -> bool:
+    return not any(ft["dtype"] in ("image", "video") for ft in features.values())
+
+
+def _can_close_in_place(ds: LeRobotDataset) -> bool:
+    """Whether the episode files of ``ds`` can be closed without finalizing it (see module doc):
+    a state-only dataset with one file per episode, and a lerobot with the two close methods."""
+    writer = getattr(ds, "writer", None)
+    return (_state_only(ds.meta.features)
+            and float(ds.meta.info.data_files_size_in_mb) <= ONE_FILE_PER_EPISODE_MB
+            and callable(getattr(writer, "close_writer", None))
+            and callable(getattr(ds.meta, "_close_writer", None)))
+
+
+def _close_in_place(ds: LeRobotDataset) -> None:
+    """Write the footers of the episode's data and metadata files; ``ds`` stays open."""
+    assert ds.writer is not None
+    ds.writer.close_writer()
+    ds.meta._close_writer()
 
 
 # ---------------------------------------------------------------------------- writer
@@ -373,7 +471,8 @@ class EpisodeWriter:
     Args (of create/resume):
         checkpoint_every: finalize and commit after every N saved episodes (1: every saved
             episode survives a SIGKILL; larger: faster, a kill loses up to N-1 saved episodes).
-        fast_save: skip lerobot's ``embed_images`` for datasets without images (see module doc).
+        fast_save: for datasets without images, skip lerobot's ``embed_images`` and build the
+            episode table from Arrow columns (see module doc).
         prefetch: after each commit, start reopening the dataset in the background (see
             :meth:`prepare_next`, which a caller can also invoke when it knows more episodes
             follow).
@@ -392,8 +491,8 @@ class EpisodeWriter:
         self._frames = 0  # frames in the current (unsaved) episode
         self._finalized = False
         feats = ds.meta.features
-        self._fast = fast_save and not any(
-            ft["dtype"] in ("image", "video") for ft in feats.values())
+        self._fast = fast_save and _state_only(feats)
+        self._close_only = _can_close_in_place(ds)
         self.features = {k: v for k, v in feats.items() if k not in _LEROBOT_DEFAULT_KEYS}
         self.fps = int(ds.meta.fps)
         self.recovered: list[str] = []
@@ -422,8 +521,10 @@ class EpisodeWriter:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         feats = features if features is not None else dataset_features(use_video, video_size)
-        ds = LeRobotDataset.create(repo_id=repo_id, fps=fps, root=root, features=feats,
-                                   robot_type=robot_type, use_videos=use_video)
+        ds = LeRobotDataset.create(
+            repo_id=repo_id, fps=fps, root=root, features=feats, robot_type=robot_type,
+            use_videos=use_video,
+            data_files_size_in_mb=ONE_FILE_PER_EPISODE_MB if _state_only(feats) else None)
         side: dict[str, Any] = {"format": SIDECAR_FORMAT, "repo_id": repo_id,
                                 "conditions": {}, "commit": {}}
         writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
@@ -468,9 +569,13 @@ class EpisodeWriter:
             ds = LeRobotDataset.resume(repo_id, root=root)
         except Exception as err:  # noqa: BLE001
             raise DatasetError(f"cannot resume {root}: {type(err).__name__}: {err}") from None
+        rotate = (_state_only(ds.meta.features)  # e.g. a plain LeRobot dataset
+                  and float(ds.meta.info.data_files_size_in_mb) > ONE_FILE_PER_EPISODE_MB)
+        if rotate:  # new episodes in files of their own (the old files are left as they are)
+            ds.meta.update_chunk_settings(data_files_size_in_mb=ONE_FILE_PER_EPISODE_MB)
         writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
         writer.recovered = recovered
-        if not side["commit"]:
+        if not side["commit"] or rotate:
             writer._commit()
         return writer
 
@@ -565,7 +670,7 @@ class EpisodeWriter:
         index = self.num_episodes
         cond = json.loads(json.dumps(dict(condition), default=_json_default))
         with _defer_sigint():
-            with _skip_embed_images(self._fast):
+            with _fast_state_save(self._fast):
                 ds.save_episode()
             self._frames = 0
             self._pending[index] = cond
@@ -597,13 +702,16 @@ class EpisodeWriter:
     # -------------------------------------------------------------- commit
     def _checkpoint(self, reopen: bool = True) -> None:
         if self._ds is not None:
-            self._ds.finalize()
-            self._ds = None
+            if reopen and self._close_only:
+                _close_in_place(self._ds)
+            else:
+                self._ds.finalize()
+                self._ds = None
         if self._pending:
             self._side["conditions"].update({str(k): v for k, v in self._pending.items()})
             self._pending = {}
             self._commit()
-        if reopen and self._prefetch_enabled:
+        if reopen and self._prefetch_enabled and self._ds is None:
             self._prefetch()
 
     def _commit(self) -> None:
