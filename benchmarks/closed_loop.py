@@ -10,6 +10,10 @@ Peers in the same run:
     exists (it pins mujoco<3.9 and cannot share ours): ``bash benchmarks/setup_peers.sh``.
 Target (DESIGN.md section 6): >= 100x real time on one core.
 
+Also printed, the ceiling that physics and the safety layer alone put on any closed loop with this
+model: 10 bare ``mj_step`` + one mean safety-layer tick (both arms, replaying this trial's
+inputs, ``safety_latency.py``), nothing else (no sensors, task, observation or gym API).
+
     .venv/bin/python benchmarks/closed_loop.py
 """
 
@@ -22,6 +26,7 @@ import time
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import line, machine, timed_episodes  # noqa: E402
@@ -108,6 +113,14 @@ def main() -> int:
         print(line("real-time factor vs gym-aloha physics-only", rtf,
                    peer["steps_per_s"] / peer["control_hz"], "x real time", "gym-aloha insertion"))
     print(line("real-time factor vs target", rtf, 100.0, "x", "DESIGN.md target 100x"))
+    from safety_latency import record_inputs, time_layer
+
+    safety_s = float(np.mean(time_layer(record_inputs(), repeats=2)))
+    ceiling_tick_s = 10.0 / steps + safety_s
+    print(f"ceiling: 10 x mj_step {1e6 * 10 / steps:.1f} us + safety layer (both arms, mean) "
+          f"{1e6 * safety_s:.1f} us = {1e6 * ceiling_tick_s:.1f} us per tick")
+    print(line("ceiling: physics + safety layer alone vs target", 0.01 / ceiling_tick_s, 100.0,
+               "x real time", "DESIGN.md target 100x"))
     return 0
 
 
