@@ -299,3 +299,24 @@ def test_prepare_next_holds_frames_while_reopening(tmp_path: Path) -> None:
     got = np.stack(hf["observation.state"])[np.asarray(hf["episode_index"]) == 1]
     np.testing.assert_array_equal(got, np.stack([f["observation.state"] for f in second]))
     assert load_dataset(root).num_episodes == 2
+
+
+def test_checkpoint_every_n_commits_in_groups(tmp_path: Path) -> None:
+    """checkpoint_every=3: episodes 0-2 commit together, 3-4 at finalize; every frame loads."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "ds"
+    w = EpisodeWriter.create(root, REPO, checkpoint_every=3)
+    lengths = (8, 5, 9, 4, 6)
+    for ep, n in enumerate(lengths):
+        for fr in frames(n, seed=ep):
+            w.add_frame(fr, "t")
+        w.save_episode({"seed": ep})
+        if ep == 2:
+            assert LeRobotDataset(REPO, root=root).num_episodes == 3
+    w.finalize()
+    ds = load_dataset(root)
+    assert ds.num_episodes == 5 and len(ds) == sum(lengths)
+    data = ds.hf_dataset.with_format("numpy")
+    assert list(np.asarray(data["index"])) == list(range(sum(lengths)))
+    assert sorted(read_conditions(root)) == list(range(5))
