@@ -138,3 +138,35 @@ def test_corrupt_truncated_and_foreign_logs(session: tuple[Path, Path], tmp_path
         convert_log(other, tmp_path / "o4")
     with pytest.raises(DatasetError, match="no MCAP log"):
         convert_log(tmp_path / "missing.mcap", tmp_path / "o5")
+
+
+def test_non_finite_values_are_null_and_read_back_as_nan(tmp_path: Path) -> None:
+    """A NaN or infinite reading (a fault) is logged as JSON null on every topic and read back
+    as NaN; finite float32 values come back exactly."""
+    from mcap.reader import make_reader
+
+    from sherlearn.features import FEATURES
+    from sherlearn.record.mcap_log import SessionLog
+
+    rng = np.random.default_rng(3)
+    frame = {f.key: rng.standard_normal(f.dim).astype(np.float32) for f in FEATURES}
+    frame["observation.sclera_force"][1] = np.nan
+    frame["observation.state"][0] = np.inf
+    frame["safety.applied_joint_velocity"][9] = -np.inf
+    path = tmp_path / "nan.mcap"
+    with SessionLog(path, 0.01, {"dataset_fps": 100}) as log:
+        log.start_attempt("t", {"seed": 0})
+        log.log_tick(frame, 0, 0.0)
+        log.end_attempt(0)
+    with open(path, "rb") as fh:
+        msgs = {ch.topic: json.loads(m.data)
+                for _, ch, m in make_reader(fh).iter_messages(topics=list(TICK_TOPICS))}
+    assert msgs["/right/sclera_force"]["fy_mN"] is None
+    assert msgs["/right/sclera_force"]["norm_mN"] is None
+    assert msgs["/joint_state"]["position"][0] is None
+    assert msgs["/joint_state"]["applied_velocity"][9] is None
+    _, attempts = read_session(path)
+    (got,) = [a.frames[0] for a in attempts]
+    for key, want in frame.items():
+        exp = np.where(np.isfinite(want), want, np.nan).astype(np.float32)
+        np.testing.assert_array_equal(got[key], exp, err_msg=key)

@@ -20,6 +20,10 @@ Every tick message has ``attempt`` (session-unique attempt number), ``tick`` (co
 attempt) and ``time_s`` (episode time). ``/observation``, ``/action`` and ``/safety`` hold every
 dataset feature except images, losslessly (float32 values written as JSON numbers, non-finite as
 ``null``), so :mod:`sherlearn.record.convert` rebuilds the dataset from the log.
+
+Messages are encoded by orjson (NaN and infinities become ``null``, as its documentation says
+and ``tests/test_record_mcap.py`` checks): about ten times faster than ``json.dumps`` on the
+per-tick messages, which made the log as costly as the simulation.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
@@ -111,15 +116,9 @@ def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
     }
 
 
-def _named(feat: Feature, arr: NDArray[np.float32]) -> dict[str, float | None]:
-    vals = arr.tolist()
-    if not all(math.isfinite(v) for v in vals):
-        vals = [v if math.isfinite(v) else None for v in vals]
-    return dict(zip(feat.names, vals, strict=True))
-
-
-def _finite(v: float) -> float | None:
-    return v if math.isfinite(v) else None
+def _named(feat: Feature, arr: NDArray[np.float32]) -> dict[str, float]:
+    """{element name: value}; non-finite values are written as ``null`` by orjson."""
+    return dict(zip(feat.names, arr.tolist(), strict=True))
 
 
 class SessionLog:
@@ -163,7 +162,7 @@ class SessionLog:
             k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()})
 
     def _send(self, topic: str, msg: Mapping[str, Any], t_ns: int) -> None:
-        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        data = orjson.dumps(msg)
         self._writer.add_message(self._channels[topic], log_time=t_ns, data=data,
                                  publish_time=t_ns)
 
@@ -202,15 +201,13 @@ class SessionLog:
         for i, arm in enumerate(("right", "left")):
             fx, fy = float(fs[2 * i]), float(fs[2 * i + 1])
             self._send(f"/{arm}/sclera_force", {
-                **head, "fx_mN": _finite(fx), "fy_mN": _finite(fy),
-                "norm_mN": _finite(math.hypot(fx, fy))}, t_ns)
+                **head, "fx_mN": fx, "fy_mN": fy, "norm_mN": math.hypot(fx, fy)}, t_ns)
         state = frame["observation.state"]
         self._send("/joint_state", {
             **head, "name": JOINT_NAMES,
-            "position": [_finite(v) for v in state[:10].tolist()],
-            "velocity": [_finite(v) for v in frame["observation.joint_velocity"].tolist()],
-            "applied_velocity": [_finite(v) for v in
-                                 frame["safety.applied_joint_velocity"].tolist()]}, t_ns)
+            "position": state[:10].tolist(),
+            "velocity": frame["observation.joint_velocity"].tolist(),
+            "applied_velocity": frame["safety.applied_joint_velocity"].tolist()}, t_ns)
 
     def end_attempt(self, saved_as: int | None, reason: str = "") -> None:
         """The attempt ends: saved as dataset episode ``saved_as``, or discarded (None)."""
