@@ -11,6 +11,10 @@ run, on the same frames.
   ``finalize`` at the end (a kill loses every episode of the session).
 - also shown: ours with ``fast_save=False`` (lerobot's own save path, still crash-safe).
 
+Also, ``sherlearn record`` end to end (simulated pair, scripted surgeon, safety layer, full-rate
+MCAP log, dataset; 2 episodes) beside the closed loop alone on the same seeds (``env.step`` and the
+operator, nothing recorded): what recording adds to a session.
+
 Figures (DESIGN.md section 6: >= 50x real time; saving a 30 s episode <= 0.5 s):
   write_fps            frames written per second over the whole write (add + save [+ reopen])
   realtime_factor      write_fps / 100 Hz
@@ -119,6 +123,34 @@ def peer(root: Path, frames: list[dict[str, np.ndarray]], episodes: int) -> dict
     return {"fps": n / total[0], "fps_cpu": n / total[1], "save": med[0], "save_cpu": med[1]}
 
 
+def session(tmp: Path, episodes: int = 2) -> tuple[float, float]:
+    """Ticks/s of ``record_session`` (wall clock, whole call) and of the bare closed loop."""
+    from sherlearn.record import load_dataset
+    from sherlearn.record.operators import OperatorSpec, make_operator
+    from sherlearn.record.session import RecordConfig, make_env, record_session
+
+    cfg = RecordConfig(root=tmp / "session", episodes=episodes, progress=False, keyboard=False,
+                       log_path=tmp / "session.mcap")
+    t0 = time.perf_counter()
+    record_session(cfg)
+    rec_s = time.perf_counter() - t0
+    ticks = len(load_dataset(cfg.root))
+    env = make_env(cfg)
+    op = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed,
+                                                  env.params.sim.control_dt_s))
+    t0, bare_ticks = time.perf_counter(), 0
+    for seed in range(episodes):  # the seeds record_session used: cfg.seed + episode index
+        obs, _ = env.reset(seed=cfg.seed + seed)
+        if callable(getattr(op, "reset", None)):
+            op.reset()
+        while True:
+            obs, _, term, trunc, _ = env.step(op(obs))
+            bare_ticks += 1
+            if term or trunc:
+                break
+    return ticks / rec_s, bare_ticks / (time.perf_counter() - t0)
+
+
 def main() -> int:
     import warnings
 
@@ -139,6 +171,7 @@ def main() -> int:
         o = ours(tmp / "ours", frames, args.episodes)
         p = peer(tmp / "peer", frames, args.episodes)
         s = ours(tmp / "ours_stock", frames, 1, fast_save=False)
+        rec_rate, loop_rate = session(tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"# {args.episodes} x {FRAMES}-frame state-only episodes; {machine()}")
@@ -159,6 +192,9 @@ def main() -> int:
                    "frames/s; ours with lerobot's own from_dict + embed_images", "lerobot bare"))
         print(line(f"save_30s_episode_s_without_fast_save{sfx}", s["save" + sfx],
                    p["save" + sfx], "s; ours with lerobot's own from_dict + embed_images", "lerobot bare"))
+    print(line("sherlearn record end to end vs the closed loop alone", rec_rate / RATE_HZ,
+               loop_rate / RATE_HZ, "x real time (sim, safety, MCAP log, dataset)",
+               "env.step + scripted operator, nothing recorded"))
     return 0
 
 
