@@ -80,3 +80,23 @@ def test_fbg_updates_at_200_hz_with_stamps() -> None:
         stamps.append(sim.reading("right").force_stamp_s)
     assert np.allclose(np.diff(stamps), DT)  # 100 Hz control: a fresh 200 Hz update each tick
     assert all(sim.time_s - s < 1 / 200 + 1e-9 for s in stamps[-1:])
+
+
+def test_islands_off_changes_nothing_the_model_has_one_island() -> None:
+    """scene.xml disables constraint islands for speed; that is exact only because the model has
+    a single island (both ports weld to the one eye). Pin both facts."""
+    import mujoco
+
+    off = SimPair()
+    assert off.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ISLAND
+    on = SimPair()
+    on.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        u = rng.normal(0.0, 0.003, on.model.nu)
+        for s in (on, off):
+            s.data.ctrl[:] = u
+            mujoco.mj_step(s.model, s.data, nstep=10)
+        assert on.data.nisland == 1
+        np.testing.assert_array_equal(on.data.qpos, off.data.qpos)
+        np.testing.assert_array_equal(on.data.qfrc_passive, off.data.qfrc_passive)

@@ -12,12 +12,14 @@
   - a microscope camera on the visual axis.
   Physics at 1 kHz (implicitfast); the environment may change option.timestep.
   Contacts are off: the port (connect equalities), the retina and the pins are modelled
-  explicitly, see sherlearn/env/sim.py.
+  explicitly, see sherlearn/env/sim.py. Constraint islands are off: both ports weld to the one
+  eye, so there is a single island, and discovering it every step cost ~8 % of mj_step
+  (trajectories identical either way, tests/test_sim_physics.py).
 -->
 <mujoco model="sher_bimanual_eye">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 0">
-    <flag contact="disable"/>
+    <flag contact="disable" island="disable"/>
   </option>
   <size memory="2M"/>
   <visual>
