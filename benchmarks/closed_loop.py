@@ -5,7 +5,8 @@ ports, retina and pin contacts + FBG sensors + the task's bookkeeping: ``env.ste
 scripted surgeon's actions are computed outside the timed region. One process, one core.
 
 Peers in the same run:
-  - MuJoCo's bare ``mj_step`` on our own model, converted to ticks/s (the limit);
+  - MuJoCo's bare ``mj_step`` on our own model, converted to ticks/s (the limit), timed in
+    turns with our episodes;
   - gym-aloha's bimanual MuJoCo environment (physics only, its 50 Hz control), when its venv
     exists (it pins mujoco<3.9 and cannot share ours): ``bash benchmarks/setup_peers.sh``.
 Target (DESIGN.md section 6): >= 100x real time on one core.
@@ -35,27 +36,29 @@ ROOT = Path(__file__).resolve().parents[1]
 ALOHA_PY = ROOT / ".bench" / "aloha" / "bin" / "python"
 
 
-def ours(episodes: int = 3) -> tuple[float, float]:
+def ours_and_bare(episodes: int = 3, bare_s: float = 1.0) -> tuple[float, float, float]:
+    """(closed-loop ticks/s, its real-time factor, bare mj_step steps/s), the two interleaved:
+    one episode, then ``bare_s`` of bare ``mj_step``, and so on, so that a shared machine's
+    drifting speed weighs on both alike."""
+    from sherlearn.env.sim import SimPair
     from sherlearn.env.vessel_env import VesselFollowingEnv
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     env = VesselFollowingEnv()
     pol = ScriptedSurgeon()
-    ticks, busy = timed_episodes(env, pol, range(episodes))
-    rate = ticks / busy
-    return rate, rate * env.params.sim.control_dt_s
-
-
-def bare_mj_step(seconds: float = 3.0) -> float:
-    from sherlearn.env.sim import SimPair
-
     sim = SimPair()
     m, d = sim.model, sim.data
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        mujoco.mj_step(m, d, nstep=1000)
-        n += 1000
-    return n / (time.perf_counter() - t0)
+    ticks, busy, steps, bare = 0, 0.0, 0, 0.0
+    for seed in range(episodes):
+        n, s = timed_episodes(env, pol, range(seed, seed + 1))
+        ticks, busy = ticks + n, busy + s
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < bare_s:
+            mujoco.mj_step(m, d, nstep=1000)
+            steps += 1000
+        bare += time.perf_counter() - t0
+    rate = ticks / busy
+    return rate, rate * env.params.sim.control_dt_s, steps / bare
 
 
 ALOHA_SNIPPET = r"""
@@ -100,9 +103,8 @@ def aloha() -> dict[str, float] | None:
 
 def main() -> int:
     print(f"machine: {machine()}")
-    rate, rtf = ours()
+    rate, rtf, steps = ours_and_bare()
     print(f"closed loop: {rate:.0f} ticks/s, real-time factor {rtf:.1f}x (target >= 100x)")
-    steps = bare_mj_step()
     limit = steps / 10
     print(line("closed-loop ticks/s vs bare mj_step on our model (10 substeps/tick)", rate, limit,
                "ticks/s", f"mj_step {steps:.0f}/s"))
