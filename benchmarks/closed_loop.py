@@ -36,10 +36,53 @@ ROOT = Path(__file__).resolve().parents[1]
 ALOHA_PY = ROOT / ".bench" / "aloha" / "bin" / "python"
 
 
-def ours_and_bare(episodes: int = 3, bare_s: float = 1.0) -> tuple[float, float, float]:
-    """(closed-loop ticks/s, its real-time factor, bare mj_step steps/s), the two interleaved:
-    one episode, then ``bare_s`` of bare ``mj_step``, and so on, so that a shared machine's
-    drifting speed weighs on both alike."""
+class Aloha:
+    """gym-aloha's insertion env in its own venv, as a worker that runs one timed chunk of
+    physics-only control steps per request (imports and set-up are outside the timing)."""
+
+    def __init__(self) -> None:
+        self.proc: subprocess.Popen[str] | None = None
+        self.steps, self.seconds, self.control_hz = 0, 0.0, float("nan")
+        if not ALOHA_PY.exists():
+            return
+        self.proc = subprocess.Popen([str(ALOHA_PY), "-c", ALOHA_SNIPPET], text=True,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE)
+
+    def chunk(self, seconds: float) -> None:
+        if self.proc is None:
+            return
+        try:
+            assert self.proc.stdin is not None and self.proc.stdout is not None
+            self.proc.stdin.write(f"{seconds}\n")
+            self.proc.stdin.flush()
+            out = json.loads(self.proc.stdout.readline())
+        except (OSError, ValueError, AssertionError) as err:
+            err_text = self.proc.stderr.read() if self.proc.stderr else ""
+            print(f"gym-aloha peer failed: {err} {err_text[-500:]}")
+            self.close()
+            return
+        self.steps += out["steps"]
+        self.seconds += out["seconds"]
+        self.control_hz = out["control_hz"]
+
+    def rate(self) -> dict[str, float] | None:
+        if not self.seconds:
+            return None
+        return {"steps_per_s": self.steps / self.seconds, "control_hz": self.control_hz}
+
+    def close(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait()
+            self.proc = None
+
+
+def in_turns(episodes: int = 3, chunk_s: float = 1.0
+             ) -> tuple[float, float, float, dict[str, float] | None]:
+    """(closed-loop ticks/s, its real-time factor, bare mj_step steps/s, gym-aloha's rate),
+    timed in turns: one of our episodes, ``chunk_s`` of bare ``mj_step``, ``chunk_s`` of
+    gym-aloha, and again; a shared machine's drifting speed then weighs on all three alike."""
     from sherlearn.env.sim import SimPair
     from sherlearn.env.vessel_env import VesselFollowingEnv
     from sherlearn.teleop.scripted import ScriptedSurgeon
@@ -48,21 +91,26 @@ def ours_and_bare(episodes: int = 3, bare_s: float = 1.0) -> tuple[float, float,
     pol = ScriptedSurgeon()
     sim = SimPair()
     m, d = sim.model, sim.data
+    peer = Aloha()
     ticks, busy, steps, bare = 0, 0.0, 0, 0.0
-    for seed in range(episodes):
-        n, s = timed_episodes(env, pol, range(seed, seed + 1))
-        ticks, busy = ticks + n, busy + s
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < bare_s:
-            mujoco.mj_step(m, d, nstep=1000)
-            steps += 1000
-        bare += time.perf_counter() - t0
+    try:
+        for seed in range(episodes):
+            n, s = timed_episodes(env, pol, range(seed, seed + 1))
+            ticks, busy = ticks + n, busy + s
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < chunk_s:
+                mujoco.mj_step(m, d, nstep=1000)
+                steps += 1000
+            bare += time.perf_counter() - t0
+            peer.chunk(chunk_s)
+    finally:
+        peer.close()
     rate = ticks / busy
-    return rate, rate * env.params.sim.control_dt_s, steps / bare
+    return rate, rate * env.params.sim.control_dt_s, steps / bare, peer.rate()
 
 
 ALOHA_SNIPPET = r"""
-import json, time
+import json, sys, time
 import numpy as np
 from dm_control import mujoco
 from dm_control.rl import control
@@ -78,37 +126,27 @@ with physics.reset_context():  # env.reset() would render the cameras
     task.initialize_episode(physics)
 a = np.zeros(14)
 n_sub = env._n_sub_steps
-n, t0 = 0, time.perf_counter()
-while time.perf_counter() - t0 < 3.0:  # physics and task, as control.Environment.step, no images
-    task.before_step(a, physics)
-    physics.step(n_sub)
-    task.after_step(physics)
-    task.get_reward(physics)
-    n += 1
-print(json.dumps({"steps_per_s": n / (time.perf_counter() - t0), "control_hz": 1.0 / DT}))
+for request in sys.stdin:  # one timed chunk per line: its length in seconds
+    seconds = float(request)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:  # as control.Environment.step, no images
+        task.before_step(a, physics)
+        physics.step(n_sub)
+        task.after_step(physics)
+        task.get_reward(physics)
+        n += 1
+    print(json.dumps({"steps": n, "seconds": time.perf_counter() - t0,
+                      "control_hz": 1.0 / DT}), flush=True)
 """
-
-
-def aloha() -> dict[str, float] | None:
-    if not ALOHA_PY.exists():
-        return None
-    try:
-        out = subprocess.run([str(ALOHA_PY), "-c", ALOHA_SNIPPET], capture_output=True,
-                             text=True, timeout=120, check=True)
-        return json.loads(out.stdout.strip().splitlines()[-1])
-    except (subprocess.SubprocessError, ValueError, IndexError) as err:
-        print(f"gym-aloha peer failed: {err}")
-        return None
 
 
 def main() -> int:
     print(f"machine: {machine()}")
-    rate, rtf, steps = ours_and_bare()
+    rate, rtf, steps, peer = in_turns()
     print(f"closed loop: {rate:.0f} ticks/s, real-time factor {rtf:.1f}x (target >= 100x)")
     limit = steps / 10
     print(line("closed-loop ticks/s vs bare mj_step on our model (10 substeps/tick)", rate, limit,
                "ticks/s", f"mj_step {steps:.0f}/s"))
-    peer = aloha()
     if peer is None:
         print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
     else:
