@@ -23,6 +23,7 @@ SCRIPTS = {  # name: (arguments, what it measures)
     "safety_latency": ([], "safety layer latency per tick, both arms"),
     "safety_stress": (["--ticks", "20000"], "peak sclera force under hostile commands"),
     "record_throughput": ([], "recording throughput and save time"),
+    "dataset_files": ([], "many episodes: write, first and cached load (one file per episode)"),
     "eval_throughput": ([], "eval episodes per minute on 2 cores"),
     "train_throughput": ([], "BC training samples per second on 2 CPUs"),
     "ros_rate": ([], "ROS 1 command rate and latency"),
