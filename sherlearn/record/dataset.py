@@ -393,16 +393,13 @@ class _DatasetsWithArrowColumns:
         self._module = module
         real = module.Dataset
 
-        class Dataset:
+        class Dataset(real):  # type: ignore[misc, valid-type]  # everything else: datasets'
             @staticmethod
             def from_dict(mapping: Mapping[str, Any], features: Any = None,
                           **kwargs: Any) -> Any:
                 if features is not None:
                     mapping = _arrow_columns(mapping, features)
                 return real.from_dict(mapping, features=features, **kwargs)
-
-            def __getattr__(self, name: str) -> Any:  # pragma: no cover - not used by lerobot
-                return getattr(real, name)
 
         self.Dataset = Dataset
 
