@@ -6,7 +6,10 @@ barrier mode), replayed through a fresh SafetyLayer. Peers, measured in the same
     each installed backend, one arm: the solve alone;
   - mink's solve_ik for one 5-DoF SHER arm (the same MJCF, sleeve removed) with configuration
     and velocity limits and one frame task: a QP-based differential-IK step, one arm.
-Target (DESIGN.md section 6): p99 <= 100 us for both arms.
+Target (DESIGN.md section 6): p99 <= 100 us for both arms. Two p99s are printed: over every
+timed tick (what this machine gave, its interruptions included), and over the per-tick median of
+the replays (the replay is deterministic, so a tick slow in one replay only was slowed by the
+host; the script also says whether any tick was slow in every replay).
 
     .venv/bin/python benchmarks/safety_latency.py
 """
@@ -147,10 +150,19 @@ def time_mink(n: int = 2000) -> np.ndarray | None:
 def main() -> int:
     print(f"machine: {machine()}")
     inputs = record_inputs()
-    lat = time_layer(inputs)
+    repeats = 5
+    lat = time_layer(inputs, repeats=repeats)
     p50, p99 = pct(lat, 50), pct(lat, 99)
     print(f"safety layer, both arms, {len(lat)} ticks: p50 {p50:.1f} us, p99 {p99:.1f} us "
           f"(target p99 <= 100 us)")
+    # The replay is deterministic: tick i runs the same code with the same data in every
+    # replay, so the median of its replays drops what the host did to one of them (timer
+    # interrupts, other processes, the VM), and what is left is the code's own tail.
+    per_tick = np.median(lat.reshape(repeats, len(inputs)), axis=0)
+    print(f"per-tick median over {repeats} replays: p99 {pct(per_tick, 99):.1f} us, max "
+          f"{per_tick.max() * 1e6:.0f} us; raw ticks over 100 us: {(lat > 1e-4).sum()} of "
+          f"{len(lat)}, none of them slow in every replay: "
+          f"{not np.any((lat.reshape(repeats, -1) > 1e-4).all(axis=0))}")
     solves = time_solvers(build_qps(inputs))
     ours = solves.pop("daqp (direct, ours)")
     for name, s in solves.items():
@@ -166,6 +178,8 @@ def main() -> int:
         print(line("both-arm tick p50 vs two mink.solve_ik calls", p50, 2 * pct(mink_s, 50), "us",
                    "mink.solve_ik x 2 arms"))
     print(line("both-arm tick p99 vs target", p99, 100.0, "us", "DESIGN.md target 100 us"))
+    print(line(f"both-arm tick p99, per-tick median of {repeats} replays, vs target",
+               pct(per_tick, 99), 100.0, "us", "DESIGN.md target 100 us"))
     return 0
 
 
