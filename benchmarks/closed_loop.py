@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,11 +44,14 @@ class Aloha:
     def __init__(self) -> None:
         self.proc: subprocess.Popen[str] | None = None
         self.steps, self.seconds, self.control_hz = 0, 0.0, float("nan")
+        # stderr to a file, not a pipe: a pipe nobody reads fills up with the worker's
+        # warnings and blocks it
+        self._stderr = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 - closed in close()
         if not ALOHA_PY.exists():
             return
         self.proc = subprocess.Popen([str(ALOHA_PY), "-c", ALOHA_SNIPPET], text=True,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE)
+                                     stderr=self._stderr)
 
     def chunk(self, seconds: float) -> None:
         if self.proc is None:
@@ -58,8 +62,8 @@ class Aloha:
             self.proc.stdin.flush()
             out = json.loads(self.proc.stdout.readline())
         except (OSError, ValueError, AssertionError) as err:
-            err_text = self.proc.stderr.read() if self.proc.stderr else ""
-            print(f"gym-aloha peer failed: {err} {err_text[-500:]}")
+            self._stderr.seek(0)
+            print(f"gym-aloha peer failed: {err} {self._stderr.read()[-500:]}")
             self.close()
             return
         self.steps += out["steps"]
@@ -76,6 +80,7 @@ class Aloha:
             self.proc.kill()
             self.proc.wait()
             self.proc = None
+        self._stderr.close()
 
 
 def in_turns(episodes: int = 3, chunk_s: float = 1.0
