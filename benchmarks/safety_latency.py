@@ -97,12 +97,12 @@ def build_qps(inputs):
 def time_solvers(qps) -> dict[str, np.ndarray]:
     import qpsolvers
 
-    from sherlearn.safety.qp import solve_daqp, solve_joint_qp
+    from sherlearn.safety.qp import NO_LOWER, solve_daqp, solve_joint_qp
 
     res = {"daqp (direct, ours)": []}
     for p in qps:  # the layer's call: bounds and rows in one vector, from its buffers
         m = p.h.shape[0]
-        upper, lower = np.concatenate((p.ub, p.h)), np.concatenate((p.lb, np.full(m, -1e30)))
+        upper, lower = np.concatenate((p.ub, p.h)), np.concatenate((p.lb, np.full(m, NO_LOWER)))
         sense = np.zeros(5 + m, dtype=np.intc)
         t0 = time.perf_counter()
         solve_daqp(p.P, p.q, p.G, upper, lower, sense)

@@ -20,7 +20,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.safety.qp import BARRIER_HALF_ANGLE_RAD
+from sherlearn.safety.qp import BARRIER_HALF_ANGLE_RAD, COS_HALF, NO_LOWER
 
 Array = NDArray[np.float64]
 
@@ -28,9 +28,7 @@ Array = NDArray[np.float64]
 S_DT, S_K_HAT, S_DEPTH, S_LIMIT, S_ENGAGE, S_DIST_X, S_DIST_Y = range(7)
 S_LENGTH, S_PITCH_OFFSET, S_DAMPING, S_BARRIER = range(7, 11)
 N_SCALARS = 11
-NO_LOWER = -1e30
 _HALF = BARRIER_HALF_ANGLE_RAD
-_COS_HALF = math.cos(BARRIER_HALF_ANGLE_RAD)
 
 
 class Buffers:
@@ -95,7 +93,7 @@ def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Arra
     base = math.atan2(fy, fx)
     kdt, depth = s[S_K_HAT] * dt, s[S_DEPTH]
     free_x, free_y = fx + s[S_DIST_X] * dt, fy + s[S_DIST_Y] * dt
-    cut = s[S_LIMIT] * _COS_HALF
+    cut = s[S_LIMIT] * COS_HALF
     for r in range(3):
         ang = base if r == 0 else (base - _HALF if r == 1 else base + _HALF)
         nx, ny = math.cos(ang), math.sin(ang)

@@ -93,12 +93,14 @@ def barrier_rows(jac: Array, b: BarrierInput, dt: float) -> tuple[Array, Array]:
     f_free = f + b.disturbance_nps * dt
     angles = base + _OFFSETS
     normals = np.column_stack((np.cos(angles), np.sin(angles)))  # current dir, -a, +a
-    cut = b.limit_n * _COS_HALF
+    cut = b.limit_n * COS_HALF
     return normals @ sens, cut - normals @ f_free
 
 
 _OFFSETS = np.array([0.0, -BARRIER_HALF_ANGLE_RAD, BARRIER_HALF_ANGLE_RAD])
-_COS_HALF = math.cos(BARRIER_HALF_ANGLE_RAD)
+COS_HALF = math.cos(BARRIER_HALF_ANGLE_RAD)
+NO_LOWER = -1e30
+"""daqp's lower bound for a one-sided row (the barrier rows: G q_dot <= h)."""
 
 
 def build_joint_qp(
@@ -162,7 +164,7 @@ def solve_joint_qp(qp: JointQP, solver: str = "daqp") -> QPResult:
     if solver == "daqp":
         m = qp.h.shape[0]
         upper = np.concatenate((qp.ub, qp.h))
-        lower = np.concatenate((qp.lb, np.full(m, -1e30)))
+        lower = np.concatenate((qp.lb, np.full(m, NO_LOWER)))
         return solve_daqp(qp.P, qp.q, qp.G, upper, lower, np.zeros(upper.shape[0], np.intc))
     solver = solver.removeprefix("qpsolvers:")
     g = qp.G if qp.G.shape[0] else None
