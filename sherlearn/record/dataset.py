@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -407,6 +408,13 @@ class _DatasetsWithArrowColumns:
         return getattr(self._module, name)
 
 
+@functools.cache
+def _datasets_with_arrow_columns() -> _DatasetsWithArrowColumns:
+    import datasets
+
+    return _DatasetsWithArrowColumns(datasets)
+
+
 @contextlib.contextmanager
 def _fast_state_save(enabled: bool) -> Iterator[None]:
     """During one save of a dataset without images: skip lerobot's ``embed_images`` (a no-op
@@ -428,7 +436,7 @@ def _fast_state_save(enabled: bool) -> Iterator[None]:
         yield
         return
     dataset_writer.embed_images = lambda ds: ds
-    dataset_writer.datasets = _DatasetsWithArrowColumns(datasets)
+    dataset_writer.datasets = _datasets_with_arrow_columns()
     try:
         yield
     finally:
@@ -440,12 +448,15 @@ def _state_only(features: Mapping[str, Mapping[str, Any]]) -> bool:
     return not any(ft["dtype"] in ("image", "video") for ft in features.values())
 
 
+def _one_file_per_episode(ds: LeRobotDataset) -> bool:
+    return float(ds.meta.info.data_files_size_in_mb) <= ONE_FILE_PER_EPISODE_MB
+
+
 def _can_close_in_place(ds: LeRobotDataset) -> bool:
     """Whether the episode files of ``ds`` can be closed without finalizing it (see module doc):
     a state-only dataset with one file per episode, and a lerobot with the two close methods."""
     writer = getattr(ds, "writer", None)
-    return (_state_only(ds.meta.features)
-            and float(ds.meta.info.data_files_size_in_mb) <= ONE_FILE_PER_EPISODE_MB
+    return (_state_only(ds.meta.features) and _one_file_per_episode(ds)
             and callable(getattr(writer, "close_writer", None))
             and callable(getattr(ds.meta, "_close_writer", None)))
 
@@ -566,8 +577,8 @@ class EpisodeWriter:
             ds = LeRobotDataset.resume(repo_id, root=root)
         except Exception as err:  # noqa: BLE001
             raise DatasetError(f"cannot resume {root}: {type(err).__name__}: {err}") from None
-        rotate = (_state_only(ds.meta.features)  # e.g. a plain LeRobot dataset
-                  and float(ds.meta.info.data_files_size_in_mb) > ONE_FILE_PER_EPISODE_MB)
+        # e.g. a plain LeRobot dataset, with lerobot's default file size
+        rotate = _state_only(ds.meta.features) and not _one_file_per_episode(ds)
         if rotate:  # new episodes in files of their own (the old files are left as they are)
             ds.meta.update_chunk_settings(data_files_size_in_mb=ONE_FILE_PER_EPISODE_MB)
         writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
