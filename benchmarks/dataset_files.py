@@ -83,8 +83,10 @@ def loads(root: Path, repo_id: str, episodes: int) -> tuple[float, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--episodes", type=int, default=60, help="episodes per writer (>= 1)")
     args = ap.parse_args()
+    if args.episodes < 1:
+        ap.error(f"--episodes must be >= 1, got {args.episodes}")
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     import datasets
 
