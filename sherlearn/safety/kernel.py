@@ -27,8 +27,8 @@ Array = NDArray[np.float64]
 # Layout of the scalar vector passed to prepare().
 S_DT, S_K_HAT, S_DEPTH, S_LIMIT, S_ENGAGE, S_DIST_X, S_DIST_Y = range(7)
 S_LENGTH, S_PITCH_OFFSET, S_DAMPING, S_BARRIER = range(7, 11)
-N_SCALARS = 11
-_HALF = BARRIER_HALF_ANGLE_RAD
+S_HALF, S_COS_HALF = 11, 12  # the barrier's half angle, from sherlearn.safety.qp
+N_SCALARS = 13
 
 
 class Buffers:
@@ -36,6 +36,9 @@ class Buffers:
 
     def __init__(self) -> None:
         self.scalars = np.zeros(N_SCALARS)
+        # passed in, not read as globals: numba freezes globals into its on-disk cache, which
+        # does not notice an edit to qp.py
+        self.scalars[S_HALF], self.scalars[S_COS_HALF] = BARRIER_HALF_ANGLE_RAD, COS_HALF
         self.limits = np.zeros((4, 5))  # q_min, q_max, qd_max, qdd_max
         self.jac = np.zeros((6, 5))
         self.P = np.zeros((5, 5))
@@ -93,9 +96,9 @@ def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Arra
     base = math.atan2(fy, fx)
     kdt, depth = s[S_K_HAT] * dt, s[S_DEPTH]
     free_x, free_y = fx + s[S_DIST_X] * dt, fy + s[S_DIST_Y] * dt
-    cut = s[S_LIMIT] * COS_HALF
+    cut, half = s[S_LIMIT] * s[S_COS_HALF], s[S_HALF]
     for r in range(3):
-        ang = base if r == 0 else (base - _HALF if r == 1 else base + _HALF)
+        ang = base if r == 0 else (base - half if r == 1 else base + half)
         nx, ny = math.cos(ang), math.sin(ang)
         for i in range(5):
             sx = kdt * (jac[0, i] - depth * jac[4, i])
