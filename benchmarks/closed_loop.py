@@ -52,19 +52,30 @@ class Aloha:
         self.proc = subprocess.Popen([str(ALOHA_PY), "-c", ALOHA_SNIPPET], text=True,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=self._stderr)
+        # wait out its imports and set-up, which would otherwise run beside our first episode
+        self._request(None)
 
-    def chunk(self, seconds: float) -> None:
+    def _request(self, seconds: float | None) -> dict[str, float] | None:
+        """Send a chunk request (None: only read the next reply); the reply, or None if the
+        worker failed (then it is closed and its stderr printed)."""
         if self.proc is None:
-            return
+            return None
         try:
             assert self.proc.stdin is not None and self.proc.stdout is not None
-            self.proc.stdin.write(f"{seconds}\n")
-            self.proc.stdin.flush()
-            out = json.loads(self.proc.stdout.readline())
+            if seconds is not None:
+                self.proc.stdin.write(f"{seconds}\n")
+                self.proc.stdin.flush()
+            out: dict[str, float] = json.loads(self.proc.stdout.readline())
+            return out
         except (OSError, ValueError, AssertionError) as err:
             self._stderr.seek(0)
             print(f"gym-aloha peer failed: {err} {self._stderr.read()[-500:]}")
             self.close()
+            return None
+
+    def chunk(self, seconds: float) -> None:
+        out = self._request(seconds)
+        if out is None:
             return
         self.steps += out["steps"]
         self.seconds += out["seconds"]
@@ -96,7 +107,10 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
     pol = ScriptedSurgeon()
     sim = SimPair()
     m, d = sim.model, sim.data
-    peer = Aloha()
+    obs, _ = env.reset(seed=100)  # warm-up, untimed: compiled kernels loaded, caches filled
+    for _ in range(200):
+        obs, *_ = env.step(pol(obs))
+    peer = Aloha()  # returns once the worker is set up
     ticks, busy, steps, bare = 0, 0.0, 0, 0.0
     try:
         for seed in range(episodes):
@@ -131,6 +145,7 @@ with physics.reset_context():  # env.reset() would render the cameras
     task.initialize_episode(physics)
 a = np.zeros(14)
 n_sub = env._n_sub_steps
+print(json.dumps({"ready": True}), flush=True)
 for request in sys.stdin:  # one timed chunk per line: its length in seconds
     seconds = float(request)
     n, t0 = 0, time.perf_counter()
