@@ -34,6 +34,7 @@ class Reading:
     sclera_force: np.ndarray
     insertion_depth: float
     force_stamp_s: float
+    joint_stamp_s: float
 
 
 def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], float]]:
@@ -47,7 +48,7 @@ def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], f
     while True:
         r = {a: env.sim.reading(a) for a in ("right", "left")}
         readings = {a: Reading(x.q.copy(), x.sclera_force.copy(), x.insertion_depth,
-                               x.force_stamp_s) for a, x in r.items()}
+                               x.force_stamp_s, x.joint_stamp_s) for a, x in r.items()}
         act = pol(obs)
         out.append((act.astype(float), readings, env.sim.time_s))
         obs, _, term, trunc, _ = env.step(act)

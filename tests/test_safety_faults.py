@@ -17,6 +17,7 @@ class Reading:
     sclera_force: np.ndarray
     insertion_depth: float = 0.012
     force_stamp_s: float = 0.0
+    joint_stamp_s: float = 0.0
 
 
 def arm(**kw) -> ArmSafety:
@@ -37,8 +38,18 @@ def test_stale_force_reading_stops_until_fresh() -> None:
     a = arm(stale_after_s=0.05)
     qd, rep = a.step(GOOD, Reading(np.zeros(5), np.zeros(2), force_stamp_s=0.0), 0.051)
     assert rep.fault is Fault.STALE_FORCE and np.all(qd == 0.0) and "ms old" in rep.message
-    qd, rep = a.step(GOOD, Reading(np.zeros(5), np.zeros(2), force_stamp_s=0.05), 0.06)
+    qd, rep = a.step(GOOD, Reading(np.zeros(5), np.zeros(2), force_stamp_s=0.05,
+                                   joint_stamp_s=0.05), 0.06)
     assert rep.fault is Fault.OK and np.any(qd != 0.0)
+
+
+@pytest.mark.parametrize("joint_stamp", [0.0, -np.inf, np.nan])
+def test_stale_joint_reading_stops_the_arm(joint_stamp) -> None:
+    """Fresh forces do not vouch for old joints: each reading has its own age."""
+    a = arm(stale_after_s=0.05)
+    qd, rep = a.step(GOOD, Reading(np.zeros(5), np.zeros(2), force_stamp_s=0.12,
+                                   joint_stamp_s=joint_stamp), 0.12)
+    assert rep.fault is Fault.STALE_FORCE and np.all(qd == 0.0) and "joint reading" in rep.message
 
 
 @pytest.mark.parametrize("reading", [None, Reading(np.zeros(5), np.array([np.nan, 0.0])),

@@ -32,6 +32,7 @@ class Reading:
     sclera_force: np.ndarray
     insertion_depth: float
     force_stamp_s: float
+    joint_stamp_s: float = 0.0
 
 
 def test_matrices_are_the_weighted_least_squares_problem() -> None:

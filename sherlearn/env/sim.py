@@ -54,6 +54,8 @@ class ArmReading:
         tip_force: (3,) force on the tool tip [N], in {B} (FBG reading).
         insertion_depth: [m] from the port to the tip along the shaft (FBG estimate).
         force_stamp_s: time of the FBG update the forces come from.
+        joint_stamp_s: time the joint positions (and the pose from them) were read, on the
+            same clock (the control clock of the backend; a monotonic one on ROS).
     """
 
     q: Array
@@ -63,6 +65,7 @@ class ArmReading:
     tip_force: Array
     insertion_depth: float
     force_stamp_s: float
+    joint_stamp_s: float
 
 
 @dataclass(frozen=True)
@@ -255,11 +258,13 @@ class SimPair:
                                   self._tip_force[i], self._bias[arm], z[5 * i : 5 * i + 5], sd,
                                   sp.resolution_n)
                 depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
-                self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp)
+                self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp,
+                                                self.time_s)
             else:
                 old = self._reading[arm]
                 self._reading[arm] = ArmReading(q, qd, pose, old.sclera_force, old.tip_force,
-                                                old.insertion_depth, old.force_stamp_s)
+                                                old.insertion_depth, old.force_stamp_s,
+                                                self.time_s)
         self._stamp = max(self._stamp, stamp)
 
     def tip_force_world(self, arm: str) -> Array:

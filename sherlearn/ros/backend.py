@@ -276,7 +276,7 @@ class RosPair:
     def _reading(self, arm: str) -> ArmReading:
         latest = self._latest[arm]
         nan5, nan3 = np.full(5, math.nan), np.full(3, math.nan)
-        _, q, qd = latest.get("joints", (0.0, nan5, nan5))
+        jt, q, qd = latest.get("joints", (-math.inf, nan5, nan5))
         ft, f, depth = latest.get("sclera_force", (-math.inf, np.full(2, math.nan), math.nan))
         if "pose" in latest:
             pose = latest["pose"][1]
@@ -285,7 +285,7 @@ class RosPair:
         else:
             pose = np.full((4, 4), math.nan)
         tip = latest.get("tip_force", (0.0, nan3))[1]
-        return ArmReading(q, qd, pose, f, tip, depth, ft)
+        return ArmReading(q, qd, pose, f, tip, depth, ft, jt)
 
     def apply(self, command: SafeCommand) -> None:
         """Publish the safety layer's command as body twists (see the module docstring)."""

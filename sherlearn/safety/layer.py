@@ -70,6 +70,8 @@ class ArmInput(Protocol):
     def insertion_depth(self) -> float: ...
     @property
     def force_stamp_s(self) -> float: ...
+    @property
+    def joint_stamp_s(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ class SafetyConfig:
     """Low-pass factor for the force rate the arm's own motion does not explain."""
     disturbance_max_nps: float = 2.0
     stale_after_s: float = 0.05
-    """A force reading older than this (10 FBG updates at 200 Hz) stops the arm."""
+    """A force or joint reading older than this (10 FBG updates at 200 Hz) stops the arm."""
     twist_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 0.02, 0.02, 0.002)
     """W of the QP: linear [1], angular [m] (1 rad/s counts as 20 mm/s), roll about the shaft
     weighted low because SHER has no roll joint."""
@@ -222,11 +224,12 @@ class ArmSafety:
                 or not kernel.all_finite(q)):
             return self._stop(Fault.STALE_FORCE, "force or joint reading missing or non-finite",
                               nominal)
-        age = t_s - reading.force_stamp_s
-        if age > cfg.stale_after_s:
-            return self._stop(Fault.STALE_FORCE,
-                              f"force reading {age * 1e3:.0f} ms old (bound "
-                              f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
+        for what, stamp in (("force", reading.force_stamp_s), ("joint", reading.joint_stamp_s)):
+            age = t_s - stamp
+            if not age <= cfg.stale_after_s:  # NaN or missing stamps count as stale
+                return self._stop(Fault.STALE_FORCE,
+                                  f"{what} reading {age * 1e3:.0f} ms old (bound "
+                                  f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
         fx, fy = float(force[0]), float(force[1])
 
         active = (False, False)
