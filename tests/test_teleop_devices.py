@@ -147,8 +147,11 @@ def test_keyboard_drives_each_arm_only_when_engaged(obs) -> None:
     assert np.all(tw[6:] == 0.0)
 
 
+KEY = b"a test key of 32 bytes, no more."
+
+
 def _loopback() -> NetworkDevice:
-    dev = NetworkDevice(host="127.0.0.1", port=0, timeout_s=0.15)
+    dev = NetworkDevice(host="127.0.0.1", port=0, timeout_s=0.15, key=KEY)
     dev.open()
     return dev
 
@@ -156,23 +159,24 @@ def _loopback() -> NetworkDevice:
 def test_network_stream_on_loopback_then_it_stops(obs) -> None:
     dev = _loopback()
     port = dev.address[1]
-    sender = StreamSender("127.0.0.1", port)
+    sender = StreamSender("127.0.0.1", port, key=KEY)
     teleop = DeviceTeleop({"right": dev, "left": dev}, {a: BmatConfig(scaling=K)
                                                         for a in ("right", "left")})
     teleop.open()
     try:
-        tw = None
-        for k in range(6):  # right stylus at 10 mm/s along x_O; left holds still
-            sender.send("right", 0.01 * k, [0.01 * 0.01 * k, 0, 0], pedal=0.9)
-            sender.send("left", 0.01 * k, [0, 0, 0])
-            time.sleep(0.005)
+        tw, t0 = None, time.time()
+        for _ in range(6):  # right stylus at 10 mm/s along x_O; left holds still
+            t = time.time()
+            sender.send("right", [0.01 * (t - t0), 0, 0], pedal=0.9, t_s=t)
+            sender.send("left", [0, 0, 0], t_s=t)
+            time.sleep(0.01)
             tw = teleop(obs)
         from sherlearn.teleop.devices.base import tool_rotations
 
         r = tool_rotations(obs)["right"]
         np.testing.assert_allclose(r @ tw[:3], [0.1 * 0.01, 0, 0], atol=1e-9)
         assert teleop.status["right"] == "" and np.all(tw[6:] == 0)
-        sender.send("right", 0.07, [0.0008, 0, 0])
+        sender.send("right", [0.0008, 0, 0])
         time.sleep(0.3)  # the stream stops
         tw = teleop(obs)
         assert np.all(tw == 0.0)
@@ -186,22 +190,32 @@ def test_network_rejects_bad_and_stale_datagrams() -> None:
     dev = _loopback()
     import socket
 
+    from sherlearn.teleop.devices.auth import sign
+
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        s.sendto(b"not json", dev.address)
-        s.sendto(b'{"v": 1, "arm": "middle"}', dev.address)
-        good = StreamMessage("right", 5, 1.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), True, 1.0)
-        old = StreamMessage("right", 4, 2.0, (0.01, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), True, 1.0)
-        s.sendto(good.encode(), dev.address)
-        s.sendto(old.encode(), dev.address)
+        s.sendto(b"not json" + sign(KEY, b"not json"), dev.address)  # signed, but not ours
+        s.sendto(b'{"v": 2, "arm": "middle"}' + sign(KEY, b'{"v": 2, "arm": "middle"}'),
+                 dev.address)
+        s.sendto(b"x" * 10, dev.address)  # shorter than a tag
+        now = time.time()
+        good = StreamMessage("right", 5, now, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), True, 1.0)
+        old = StreamMessage("right", 4, now, (0.01, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), True, 1.0)
+        s.sendto(good.encode(KEY), dev.address)
+        s.sendto(old.encode(KEY), dev.address)  # out of order: taken as seen, not as newest
         time.sleep(0.02)
         rd = dev.read(0.0)
-        assert dev.rejected == 2 and "arm" in dev.last_error
-        assert rd["right"].sample is not None and rd["right"].sample.t_s == 1.0
-        assert rd["left"].sample is None and "no message" in rd["left"].reason
+        assert dev.drops.malformed == 3 and dev.drops.total == 3 and "arm" not in dev.last_error
+        assert dev.accepted == 2 and dev.late == 1
+        assert rd["right"].sample is not None and rd["right"].sample.t_s == now
+        assert rd["left"].sample is None and "no valid message" in rd["left"].reason
+        assert "3 malformed" in rd["left"].reason
         with pytest.raises(ValueError, match="unit quaternion"):
-            StreamMessage.decode(b'{"v":1,"arm":"left","seq":1,"t":0,"p":[0,0,0],'
+            StreamMessage.decode(b'{"v":2,"arm":"left","seq":1,"t":0,"p":[0,0,0],'
                                  b'"q":[2,0,0,0],"engaged":true,"pedal":1}')
+        with pytest.raises(ValueError, match="seq"):
+            StreamMessage.decode(b'{"v":2,"arm":"left","seq":1.5,"t":0,"p":[0,0,0],'
+                                 b'"q":[1,0,0,0],"engaged":true,"pedal":1}')
     finally:
         s.close()
         dev.close()
@@ -222,11 +236,19 @@ def test_teleop_command_headless_with_a_simulated_operator(capsys) -> None:
     assert "right sclera force" in out and "trial 1" in out
 
 
-def test_teleop_command_network_stream_stops_the_arm(capsys) -> None:
+def test_teleop_command_network_stream_stops_the_arm(monkeypatch, capsys) -> None:
+    import socket
+
+    from sherlearn.teleop.devices.auth import KEY_ENV
+
+    monkeypatch.setenv(KEY_ENV, KEY.decode())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     rc = main(["teleop", "--right", "network", "--left", "none", "--headless",
-               "--listen", "127.0.0.1:0", "--duration", "0.3"])
+               "--listen", f"127.0.0.1:{port}", "--duration", "0.3"])
     assert rc == 0
-    assert "right holds: network: no message" in capsys.readouterr().out
+    assert "right holds: network: no valid message" in capsys.readouterr().out
 
 
 def test_teleop_command_keeps_simulated_surgeons_off_the_real_pair(capsys) -> None:

@@ -23,7 +23,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--left", default="keyboard", choices=DEVICES,
                    help="device of the left arm (default keyboard; 'none' holds it)")
     p.add_argument("--listen", default="127.0.0.1:5055",
-                   help="HOST:PORT for the network device's UDP stream (default 127.0.0.1:5055)")
+                   help="HOST:PORT (IPv4) for the network device's authenticated UDP stream "
+                   "(default 127.0.0.1:5055, this computer only; 0.0.0.0:PORT: every interface)")
+    p.add_argument("--key-file", default=None, metavar="KEYFILE",
+                   help="the network stream's shared key, a file readable by you only (chmod "
+                   "600); default: the environment variable SHERLEARN_TELEOP_KEY. A key is "
+                   "required, on loopback too")
     p.add_argument("--operator", default=None, metavar="MODE:POSTURE",
                    help="a simulated surgeon instead of devices, e.g. bmac:standing")
     p.add_argument("--lenient", action="store_true",
@@ -46,7 +51,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _devices(args: argparse.Namespace) -> tuple[dict[str, object], object | None]:
-    from sherlearn.errors import ConfigError
     from sherlearn.teleop.devices import make_device
 
     shared: dict[str, object] = {}
@@ -59,10 +63,7 @@ def _devices(args: argparse.Namespace) -> tuple[dict[str, object], object | None
             if name not in shared:
                 kw: dict[str, Any] = {}
                 if name == "network":
-                    host, _, port = args.listen.rpartition(":")
-                    if not port.isdigit():
-                        raise ConfigError(f"--listen must be HOST:PORT, got {args.listen!r}")
-                    kw = {"host": host or "127.0.0.1", "port": int(port)}
+                    kw = _network_options(args)
                 shared[name] = make_device(name, **kw)
             devices[arm] = shared[name]
         else:
@@ -70,7 +71,20 @@ def _devices(args: argparse.Namespace) -> tuple[dict[str, object], object | None
     return devices, shared.get("keyboard")
 
 
+def _network_options(args: argparse.Namespace) -> dict[str, Any]:
+    """--listen and the shared key of the network device; ConfigError says what is wrong."""
+    from sherlearn.teleop.devices.auth import listener_key, parse_listen
+
+    host, port = parse_listen(args.listen)
+    return {"host": host, "port": port, "key": listener_key(host, port, args.key_file)}
+
+
 def run(args: argparse.Namespace) -> int:
+    from sherlearn.teleop.devices.auth import parse_listen
+
+    parse_listen(args.listen)  # a bad --listen or no key: one line, before the scene loads
+    if "network" in (args.right, args.left) and not args.operator:
+        _network_options(args)
     import gymnasium as gym
 
     import sherlearn.env  # noqa: F401 - registers the environment
