@@ -4,6 +4,7 @@ and an unreachable master failing fast."""
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 import time
@@ -87,20 +88,51 @@ def test_watchdog_trips_on_stale_readings_and_zeroes() -> None:
     assert wd.fault is None
 
 
-def test_watchdog_gives_a_stalled_loop_grace_instead_of_tripping() -> None:
+def test_a_loop_stall_does_not_restart_the_readings_age() -> None:
+    """The loop and the readings stall together (0.6 s); the loop resumes with nothing fresh.
+    Ages are now - stamp: the first check after the resume trips (the old watchdog gave the
+    resumed loop a fresh 100 ms, and passed joints 0.50-0.595 s old)."""
     clock, zeros = FakeClock(), []
-    wd = Watchdog(["right/joints"], 0.1, 0.1, 0.5, lambda: zeros.append(clock.t), clock=clock)
+    wd = Watchdog(["right/joints", "right/sclera_force"], 0.1, 0.1, 0.5,
+                  lambda: zeros.append(clock.t), clock=clock)
     wd.feed("right/joints", 0.0)
+    wd.feed("right/sclera_force", 0.0)
     wd.arm()
     wd.commanded(0.0, nonzero=True)
-    clock.t = 0.6  # the loop stalled (e.g. a dataset save); readings not processed either
-    assert wd.check(clock.t) is None and zeros  # zeroed by the command timeout, no trip
-    wd.commanded(0.6, nonzero=False)  # the loop resumes
-    clock.t = 0.65
-    assert wd.check(clock.t) is None  # grace from the resume
-    wd.commanded(0.68, nonzero=False)
-    clock.t = 0.71
-    assert "right/joints" in (wd.check(clock.t) or "")  # still nothing: the robot is gone
+    clock.t = 0.55  # stalled: the command timeout zeroed the robots, no trip while silent
+    assert wd.check(clock.t) is None and zeros == [0.55] and wd.fault is None
+    assert [c for c, _ in wd.too_old(clock.t)] == ["right/joints", "right/sclera_force"]
+    clock.t = 0.6
+    wd.commanded(0.6, nonzero=False)  # the loop resumes; no reading came
+    reason = wd.check(clock.t)
+    assert reason is not None and "right/joints 600 ms" in reason and wd.trip_s == 0.6
+    wd.clear()
+    wd.feed("right/joints", 0.62)  # fresh joints, old force: still too old
+    wd.commanded(0.63, nonzero=False)
+    clock.t = 0.63
+    assert "right/sclera_force 630 ms" in (wd.check(clock.t) or "")
+
+
+def test_apply_publishes_nothing_but_zero_on_readings_older_than_the_bound() -> None:
+    """Whatever the watchdog thread did, apply checks the ages just before publishing."""
+    from sherlearn.ros.backend import RosPair
+
+    clock, published, zeros = FakeClock(), [], []
+    pair = RosPair.__new__(RosPair)
+    pair.watchdog = Watchdog(["right/joints"], 0.1, 0.1, 0.5, lambda: zeros.append(clock.t),
+                             clock=clock)
+    pair._now = clock  # type: ignore[method-assign]
+    pair._publish = published.append  # type: ignore[method-assign, assignment]
+    pair._publish_zero = lambda: zeros.append(clock.t)  # type: ignore[method-assign]
+    pair.watchdog.feed("right/joints", 0.0)
+    pair.watchdog.arm()
+    clock.t = 0.101
+    RosPair._publish_checked(pair, {"right": np.ones(6)})
+    assert published == [] and zeros and "right/joints 101 ms" in (pair.watchdog.fault or "")
+    pair.watchdog.clear()
+    pair.watchdog.feed("right/joints", 0.1)
+    RosPair._publish_checked(pair, {"right": np.ones(6)})
+    assert len(published) == 1
 
 
 def test_watchdog_zeroes_an_idle_command_without_tripping() -> None:
@@ -121,17 +153,23 @@ def test_watchdog_trips_on_a_silent_master() -> None:
 
 
 def test_client_publishes_commands_only_from_a_verified_command() -> None:
-    """RosPair._publish (the only publisher of commands) is called only by apply (after
-    verify) and _publish_zero."""
+    """RosPair._publish (the only publisher of commands, which signs them) is called only by
+    _publish_checked, which apply alone calls after verify, and by _publish_zero."""
     tree = ast.parse((ROOT / "sherlearn/ros/backend.py").read_text())
-    callers = set()
-    for fn in ast.walk(tree):
-        if isinstance(fn, ast.FunctionDef):
-            for node in ast.walk(fn):
-                if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-                        and node.func.attr == "_publish"):
-                    callers.add(fn.name)
-    assert callers == {"apply", "_publish_zero"}
+
+    def callers(name: str) -> set[str]:
+        out = set()
+        for fn in ast.walk(tree):
+            if isinstance(fn, ast.FunctionDef):
+                for node in ast.walk(fn):
+                    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                            and node.func.attr == name):
+                        out.add(fn.name)
+        return out
+
+    assert callers("_publish") == {"_publish_checked", "_publish_zero"}
+    assert callers("_publish_checked") == {"apply"}
+    assert callers("sign") == {"_publish"}
     from sherlearn.ros.backend import RosPair
 
     pair = RosPair.__new__(RosPair)
@@ -166,9 +204,12 @@ def test_messages_round_trip_in_si() -> None:
 
 
 @needs_rospy
-def test_unreachable_master_is_a_clear_error_within_the_timeout() -> None:
+def test_unreachable_master_is_a_clear_error_within_the_timeout(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     from sherlearn.ros.backend import RosPair
     from sherlearn.ros.node import free_port
+
+    monkeypatch.setenv("SHERLEARN_ROS_KEY", "00" * 32)
 
     uri = f"http://127.0.0.1:{free_port()}"
     t0 = time.monotonic()
@@ -182,8 +223,76 @@ def test_standin_without_master_exits_2_with_one_line(tmp_path: Path) -> None:
     from sherlearn.ros.node import free_port
 
     uri = f"http://127.0.0.1:{free_port()}"
-    out = subprocess.run([sys.executable, "-m", "sherlearn", "standin", "--master-uri", uri],
+    out = subprocess.run([sys.executable, "-m", "sherlearn", "standin", "--master-uri", uri,
+                          "--key-file", str(tmp_path / "key")],
                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("sherlearn standin: error: no ROS "
                                                           "master answered")
+
+
+def test_every_reading_the_client_uses_has_an_age() -> None:
+    """joint_stamp_s is the older of the joints' and the pose's stamps; the pose is a watched
+    channel when a pose topic is configured, and left out (forward kinematics) when not."""
+    from dataclasses import replace
+
+    from sherlearn.kinematics import SherKinematics
+    from sherlearn.params import ARMS, ROBOTS
+    from sherlearn.ros.backend import RosPair
+
+    pair = RosPair.__new__(RosPair)
+    pair.config = RosPairConfig(master_uri="http://127.0.0.1:1")
+    pair.kin = {a: SherKinematics.from_params(ROBOTS[a]) for a in ARMS}
+    q = np.zeros(5)
+    pair._latest = {"right": {"joints": (1.0, q, q), "sclera_force": (0.9, np.zeros(2), 0.01),
+                              "pose": (0.7, np.eye(4))}, "left": {}}
+    r = pair._reading("right")
+    assert (r.joint_stamp_s, r.force_stamp_s) == (0.7, 0.9)
+    assert RosPair._channels(pair.config.topics["right"]) == ("joints", "sclera_force", "pose")
+    assert pair._reading("left").joint_stamp_s == -np.inf  # nothing yet: stale
+    no_pose = replace(pair.config.topics["right"], pose="")
+    pair.config = replace(pair.config, topics={"right": no_pose, "left": no_pose})
+    r = pair._reading("right")
+    assert r.joint_stamp_s == 1.0
+    np.testing.assert_allclose(r.tip_pose, pair.kin["right"].forward(q))
+    assert RosPair._channels(no_pose) == ("joints", "sclera_force")
+
+
+def test_ros_addresses_default_to_loopback() -> None:
+    from sherlearn.ros.node import node_address
+
+    assert node_address("http://127.0.0.1:11311", {}) == "127.0.0.1"
+    assert node_address("http://localhost:11311", {}) == "127.0.0.1"
+    assert node_address("http://10.0.0.5:11311", {"ROS_IP": "10.0.0.7"}) == "10.0.0.7"
+    assert node_address("http://127.0.0.1:11311", {"ROS_HOSTNAME": "localhost"}) == "127.0.0.1"
+    with pytest.raises(ConfigError, match="ROS_IP=127.0.0.1 is loopback but the ROS master "
+                       "http://10.0.0.5:11311 is on another machine"):
+        node_address("http://10.0.0.5:11311", {"ROS_IP": "127.0.0.1"})
+    with pytest.raises(ConfigError, match="ROS_HOSTNAME=no-such-host.invalid does not resolve"):
+        node_address("http://10.0.0.5:11311", {"ROS_HOSTNAME": "no-such-host.invalid"})
+    with pytest.raises(ConfigError, match="ROS_IPV6=on is not supported"):
+        node_address("http://127.0.0.1:11311", {"ROS_IPV6": "on"})
+
+
+def test_a_remote_master_binds_the_interface_that_routes_to_it() -> None:
+    """No ROS_IP named and a master elsewhere: this machine's own address on the master's
+    route, never 0.0.0.0 (every interface) nor loopback."""
+    import socket
+
+    from sherlearn.ros.node import node_address
+
+    addr = node_address("http://192.0.2.200:11311", {})  # TEST-NET-1: routed, never answered
+    assert addr not in ("0.0.0.0", "") and not addr.startswith("127.")
+    with socket.socket() as s:
+        s.bind((addr, 0))  # an address of this machine
+
+
+@needs_rospy
+def test_rospy_binds_only_the_chosen_address() -> None:
+    """rospy binds 0.0.0.0 for any non-loopback ROS_IP; ensure_node makes it bind one address."""
+    code = ("import rosgraph.network as n; from sherlearn.ros.node import _bind_only; "
+            "print(n.get_bind_address()); _bind_only('10.1.2.3'); print(n.get_bind_address())")
+    env = {k: v for k, v in os.environ.items() if k not in ("ROS_IP", "ROS_HOSTNAME")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True, env={**env, "ROS_IP": "10.1.2.3"})
+    assert out.stdout.split() == ["0.0.0.0", "10.1.2.3"]

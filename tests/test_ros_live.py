@@ -18,6 +18,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.skipif(
@@ -26,22 +27,31 @@ pytestmark = pytest.mark.skipif(
     reason="ROS 1 not installed (bash scripts/ros_setup.sh)")
 
 EPISODE_S = 1.0
-STALE_S = 0.5
-"""The watchdog's stale bound in these tests: this shared 2-core machine stalls the stand-in's
-node past the 100 ms default now and then (a real robot's servo node does not)."""
 MASTER_S = 1.0
-STOP_SLACK_S = 0.4
-"""Allowance over the stated bound for scheduling on a loaded 2-core machine."""
+"""The master-silence bound in these tests (default 0.5 s): the master's answers to getPid
+queue behind the other engineers' work on this shared 2-core machine."""
+MASTER_SLACK_S = 0.4
+"""Allowance over the master bound (probe period and timeout are in the bound already)."""
+TICK_S = 0.01
+JITTER_S = 0.02
+"""Scheduling jitter allowed over a stated bound on this shared 2-core machine: the wake-up
+lateness of a 10 ms sleeper beside the stand-in measured here (2026-12-15, 5 engineers' load)
+had p99.9 2.8-xx ms and max 7.8-xx ms; 20 ms covers that max with room. The stale-reading stop
+is held to the promise, ``RosPairConfig().stop_bound_s`` (120 ms), plus one control tick (the
+command in flight when the bound passes) plus this."""
 
 PROBE = textwrap.dedent("""
     import sys, time, rospy
-    from geometry_msgs.msg import Vector3
+    from geometry_msgs.msg import TwistStamped
     out = open(sys.argv[1], "w", buffering=1)
     rospy.init_node("probe", anonymous=True, disable_signals=True)
     def cb(m, topic):
-        out.write(f"{time.time():.6f} {topic} {int(abs(m.x) + abs(m.y) + abs(m.z) > 0)}\\n")
+        t, s = m.twist.linear, m.header.stamp
+        nz = int(abs(t.x) + abs(t.y) + abs(t.z) + abs(m.twist.angular.x) + abs(m.twist.angular.y)
+                 + abs(m.twist.angular.z) > 0)
+        out.write(f"{time.time():.6f} {topic} {nz} {s.secs + s.nsecs * 1e-9:.6f}\\n")
     for t in sys.argv[2:]:
-        rospy.Subscriber(t, Vector3, cb, callback_args=t, tcp_nodelay=True)
+        rospy.Subscriber(t, TwistStamped, cb, callback_args=t, tcp_nodelay=True)
     out.write("ready\\n")
     while True:
         time.sleep(0.1)
@@ -98,13 +108,17 @@ class World:
     """roscore + stand-in (+ an optional command probe), each its own process."""
 
     def __init__(self, tmp: Path) -> None:
+        from sherlearn.ros.auth import new_key_file
         from sherlearn.ros.node import RosCore
 
         self.tmp = tmp
+        self.key_file = new_key_file(tmp / "command.key")
         self.core = RosCore().start()
         self.env = {**self.core.env, "HF_HUB_OFFLINE": "1", "PYTHONUNBUFFERED": "1",
-                    "SHERLEARN_ROS_STALE_AFTER_S": str(STALE_S),
+                    "SHERLEARN_ROS_KEY_FILE": str(self.key_file),
                     "SHERLEARN_ROS_MASTER_TIMEOUT_S": str(MASTER_S)}
+        for name in ("SHERLEARN_ROS_STALE_AFTER_S", "SHERLEARN_ROS_KEY"):
+            self.env.pop(name, None)  # the default stale bound, the key file above
         self.procs: list[subprocess.Popen[str]] = []
         self.standin = self.spawn([sys.executable, "-m", "sherlearn", "standin", "--master-uri",
                                    self.core.uri], "standin.log")
@@ -118,18 +132,20 @@ class World:
         return p
 
     def start_probe(self) -> None:
+        from sherlearn.ros.auth import signed_topic
         from sherlearn.ros.config import default_topics
 
-        topics = [t for a in default_topics().values() for t in (a.linear_cmd, a.angular_cmd)]
+        topics = [signed_topic(a.linear_cmd) for a in default_topics().values()]
         self.spawn([sys.executable, "-c", PROBE, str(self.probe_log), *topics], "probe.out")
         deadline = time.monotonic() + 60
         while not (self.probe_log.exists() and "ready" in self.probe_log.read_text()):
             assert time.monotonic() < deadline, "the probe node did not start"
             time.sleep(0.1)
 
-    def probe_events(self) -> list[tuple[float, int]]:
+    def probe_events(self) -> list[tuple[float, int, float]]:
+        """(receive time, non-zero, send stamp) of every signed command, wall clock."""
         rows = [ln.split() for ln in self.probe_log.read_text().splitlines()[1:]]
-        return [(float(r[0]), int(r[2])) for r in rows if len(r) == 3]
+        return [(float(r[0]), int(r[2]), float(r[3])) for r in rows if len(r) == 4]
 
     def close(self) -> None:
         for p in self.procs:
@@ -239,7 +255,7 @@ def test_killing_the_robot_side_stops_commanding_and_keeps_saved_episodes(
         except queue.Empty:
             pass
     t_saved = time.time()
-    while not any(t > t_saved + 0.3 and nz for t, nz in world.probe_events()):
+    while not any(t > t_saved + 0.3 and nz for t, nz, _ in world.probe_events()):
         assert time.monotonic() < deadline and p.poll() is None, (
             f"episode 1 never started (exit {p.poll()}): {p.stderr.read() if p.poll() else ''}")  # type: ignore[union-attr]
         time.sleep(0.05)  # until episode 1 has been commanding for a while
@@ -256,18 +272,26 @@ def test_killing_the_robot_side_stops_commanding_and_keeps_saved_episodes(
     expected = {"standin": "robot readings went stale", "master": "master stopped answering",
                 "client": "episode(s) are saved"}[victim]
     assert expected in err, err
-    cfg = RosPairConfig(stale_after_s=STALE_S, master_timeout_s=MASTER_S)
-    bound = {"standin": cfg.stop_bound_s, "master": cfg.master_timeout_s + 0.35,
-             "client": cfg.command_timeout_s}[victim]
+    cfg = RosPairConfig(master_timeout_s=MASTER_S)
+    assert cfg.stale_after_s == 0.1 and cfg.stop_bound_s == pytest.approx(0.12)  # the promise
+    bound, slack = {"standin": (cfg.stop_bound_s, TICK_S + JITTER_S),
+                    "master": (cfg.master_timeout_s + 0.35, MASTER_SLACK_S),
+                    "client": (cfg.command_timeout_s, TICK_S + JITTER_S)}[victim]
     events = world.probe_events()
-    after = [(t, nz) for t, nz in events if t > t_kill]
-    nonzero = [t for t, nz in events if nz]
+    after = [(t, nz) for t, nz, _ in events if t > t_kill]
+    nonzero = [stamp for _, nz, stamp in events if nz]  # when each was signed and sent
     assert after and after[-1][1] == 0, "the last command after the kill must be zero"
     stop_s = max(0.0, max(nonzero) - t_kill) if nonzero else 0.0
-    print(f"\nkill {victim}: last non-zero command {stop_s * 1e3:.0f} ms after the kill "
-          f"(stated bound {bound * 1e3:.0f} ms); exit code {rc}; "
-          f"message: {err.strip().splitlines()[-1]}")
-    assert stop_s <= bound + STOP_SLACK_S
+    trip = ""
+    if victim == "standin":  # the watchdog's own figure: the readings' age when it zeroed
+        ages = [int(a) for a in re.findall(r"/\w+ (\d+) ms", err.split("went stale")[-1])]
+        assert ages, err
+        trip = f"; zeroed with readings {max(ages)} ms old"
+        assert max(ages) * 1e-3 <= bound + slack
+    print(f"\nkill {victim}: last non-zero command sent {stop_s * 1e3:.0f} ms after the kill"
+          f"{trip} (stated bound {bound * 1e3:.0f} ms, slack {slack * 1e3:.0f} ms); exit code "
+          f"{rc}; message: {err.strip().splitlines()[-1]}")
+    assert stop_s <= bound + slack
     ds = load_dataset(root)
     assert ds.meta.total_episodes >= 1  # the saved episodes survive
 
@@ -331,3 +355,85 @@ def test_record_command_rate_summary_format() -> None:
     assert re.match(r"101 commands at 100.00 Hz", pair.summary())
 
 
+
+
+ROGUE = textwrap.dedent("""
+    # A second node on the right robot's command topics; phases: [mode, twist (mm/s, rad/s), s].
+    # plain: Vector3 on the JHU topics; forged: signed with a key of its own; signed: with the
+    # shared key (the registered client's); idle: nothing. Measures the robot's readings.
+    import json, os, sys, time
+    import numpy as np, rospy
+    from geometry_msgs.msg import TwistStamped, Vector3
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from sherlearn.ros import auth
+    rospy.init_node("rogue", disable_signals=True)
+    lin, ang = "/eyerobot2/desiredTipVelocities", "/eyerobot2/desiredTipVelocitiesAngular"
+    plain = [rospy.Publisher(t, Vector3, queue_size=1, tcp_nodelay=True) for t in (lin, ang)]
+    signed = rospy.Publisher(auth.signed_topic(lin), TwistStamped, queue_size=1, tcp_nodelay=True)
+    force, qd = [], []
+    rospy.Subscriber("/eye_robot/ScleraForces", Float64MultiArray,
+                     lambda m: force.append(float(np.hypot(m.data[0], m.data[1]))))
+    rospy.Subscriber("/eye_robot/JointState", JointState, lambda m: qd.append(list(m.velocity)))
+    deadline = time.monotonic() + 60
+    while min(p.get_num_connections() for p in (*plain, signed)) < 1 or not force or not qd:
+        assert time.monotonic() < deadline, "the rogue did not connect"
+        time.sleep(0.05)
+    keys = {"forged": os.urandom(32), "signed": auth.load_key()}
+    out = []
+    for mode, tw, seconds in json.loads(sys.argv[1]):
+        f0, q0 = len(force), len(qd)
+        signer = auth.Signer(keys[mode], auth.signed_topic(lin)) if mode in keys else None
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if mode == "plain":
+                plain[0].publish(Vector3(*tw[:3]))
+                plain[1].publish(Vector3(*tw[3:]))
+            elif signer is not None:
+                signed.publish(signer.sign(np.array(tw, dtype=float), TwistStamped()))
+            time.sleep(0.01)
+        time.sleep(0.2)  # what the last command did
+        f, q = np.array(force[f0:]), np.abs(np.array(qd[q0:]))  # mN (the JHU unit)
+        out.append({"mode": mode, "force_first_mN": f[0], "force_max_mN": f.max(),
+                    "force_min_mN": f.min(), "qd_max": q.max(axis=0).tolist(),
+                    "qd_max_settled": q[10:].max(axis=0).tolist()})  # past the servo's step
+    print(json.dumps(out), flush=True)
+""")
+
+
+def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: World) -> None:
+    """A second node publishes 12 mm/s sideways on the right robot's command topic for 3 s,
+    unsigned (the JHU Vector3 topic) and then with a forged signature (signed topic): the
+    stand-in's sclera force does not move. Then, signed with the client's key: a 50 mm/s
+    command runs at the robot's speed limit, and the 12 mm/s push stops at its sclera limit.
+    (On main, before the gate, the unsigned push drove the force to 2,261 mN.)"""
+    import json
+
+    from sherlearn.params import ROBOTS, SCLERA_LIMIT_N
+
+    push = [12.0, 0, 0, 0, 0, 0]
+    phases = [["idle", push, 1.0], ["plain", push, 3.0], ["forged", push, 3.0],
+              ["signed", [0, 0, -50.0, 0, 0, 0], 0.25], ["idle", push, 0.3],
+              ["signed", push, 3.0]]
+    p = world.spawn([sys.executable, "-c", ROGUE, json.dumps(phases)])
+    out, err = p.communicate(timeout=150)
+    assert p.returncode == 0, err
+    idle, plain, forged, fast, _, signed = json.loads(out.strip().splitlines()[-1])
+    base = idle["force_max_mN"]
+    for ph in (plain, forged):
+        print(f"\nrogue {ph['mode']}: right sclera force {ph['force_min_mN']:.1f}-"
+              f"{ph['force_max_mN']:.1f} mN (idle before: {idle['force_min_mN']:.1f}-{base:.1f})")
+        assert ph["force_max_mN"] < base + 2.0 and max(ph["qd_max"][:3]) < 1e-4, ph
+    ratio = max(np.array(fast["qd_max"]) / ROBOTS["right"].qd_max)
+    settled = max(np.array(fast["qd_max_settled"]) / ROBOTS["right"].qd_max)
+    print(f"signed 50 mm/s: fastest joint at {settled:.3f} of its speed limit ({ratio:.3f} in "
+          f"the servo's first tick); signed 12 mm/s push: force {signed['force_first_mN']:.1f} "
+          f"-> {signed['force_max_mN']:.1f} mN")
+    # The gate commands the limit exactly (test_ros_gate.py); the simulated servo's step from
+    # rest overshoots it by 5.0 % in its first tick (SimPair alone, the same command), then
+    # settles within 0.5 % in four ticks.
+    assert 0.9 < settled <= 1.005 and ratio <= 1.06, fast
+    assert SCLERA_LIMIT_N * 1e3 - 20 < signed["force_max_mN"] < SCLERA_LIMIT_N * 1e3 + 15, signed
+    log = (world.tmp / "standin.log").read_text()
+    assert "ignoring unsigned commands on /eyerobot2/desiredTipVelocities from /rogue" in log, log
+    assert "from /rogue (a claimed name): bad mac" in log, log

@@ -6,18 +6,27 @@ One control tick, on absolute deadlines of ``control_dt_s`` (100 Hz)::
     observe():  sleep to the next deadline -> PairObservation (stamps on this process's clock)
     SafetyLayer.tick (in ControlLoop, per arm, no registration between the robots)
     apply(SafeCommand): verify -> per arm V^b = J_SB(q) q_dot (the safety layer's joint
-                        velocities as a body twist, Eq. 3) -> command axes -> Vector3 x 2 -> publish
+                        velocities as a body twist, Eq. 3) -> command axes -> readings older
+                        than stale_after_s? trip, zero : sign (HMAC, auth.py) -> TwistStamped
+                        on <linear_cmd>/signed -> the robot side (stand-in or gate.py) verifies
     Watchdog thread (10 ms): stale readings / silent master -> zero velocity, latched fault
 
 What is sent: the body twist of the joint velocities the safety layer applied, exactly
 ``PairReport[arm].applied_twist``: the JHU robots take tip velocities and run their own
 resolved-rate loop and joint servo. Because J_SB is 6x5 with full column rank, the robot side
 recovers the same joint velocities (q_dot = J^+ V, what the stand-in does). Linear part in mm/s,
-angular in rad/s, by default in {B} (``ArmTopics.command_frame``).
+angular in rad/s, by default in {B} (``ArmTopics.command_frame``), signed with the key the
+robot side shares (:mod:`sherlearn.ros.auth`; zeros too, or the robot would ignore them): the
+client never publishes on the robots' plain topics, which the robot side does not obey.
 
-Stop bound: with readings older than ``stale_after_s`` (100 ms) the watchdog publishes zero on
-both arms within one more watchdog period; the safety layer has already zeroed an arm whose
-force reading is 50 ms old. A silent master stops the pair after ``master_timeout_s`` (0.5 s).
+Ages: every reading the safety layer uses (joints, sclera force, and the pose when a pose topic
+is configured) is stamped on arrival on this process's monotonic clock; ``joint_stamp_s`` is the
+older of the joints' and the pose's stamps. A stall does not restart any age.
+
+Stop bound: no non-zero command leaves ``apply`` once a required reading is older than
+``stale_after_s`` (100 ms; checked just before publishing), and the watchdog publishes zero on
+both arms within one more watchdog period (``stop_bound_s``, 120 ms from the last reading); the
+safety layer has already zeroed an arm whose force or joint reading is 50 ms old. A silent master stops the pair after ``master_timeout_s`` (0.5 s).
 After a trip ``observe`` and ``apply`` raise :class:`~sherlearn.errors.RobotConnectionError`
 and nothing but zero is ever published again, until :meth:`RosPair.reconnect` sees fresh
 readings. Shutdown (:meth:`close`, atexit, SIGTERM) publishes zero too.
@@ -44,7 +53,7 @@ from sherlearn.errors import RobotConnectionError, SafetyBypassError
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import PairObservation
-from sherlearn.ros import msgs
+from sherlearn.ros import auth, msgs
 from sherlearn.ros.config import ArmTopics, RosPairConfig
 from sherlearn.ros.node import check_master, ensure_node, master_pid
 from sherlearn.ros.watchdog import Watchdog
@@ -82,12 +91,15 @@ class RosPair:
         self._latency: deque[float] = deque(maxlen=200_000)
         self.late_ticks = 0
         self.commands_sent = 0
+        key = auth.load_key(cfg.key_file or None)
         rospy = ensure_node(cfg.node_name, cfg.master_uri, cfg.connect_timeout_s)
         self._rospy = rospy
         self._pubs: dict[str, Any] = {}
+        self._signers = {a: auth.Signer(key, auth.signed_topic(cfg.topics[a].linear_cmd))
+                         for a in ARMS}
         self._subs: list[Any] = []
         self.watchdog = Watchdog(
-            [f"{a}/{c}" for a in ARMS for c in REQUIRED], cfg.stale_after_s,
+            [f"{a}/{c}" for a in ARMS for c in self._channels(cfg.topics[a])], cfg.stale_after_s,
             cfg.command_timeout_s, cfg.master_timeout_s, self._publish_zero,
             master_probe=lambda: master_pid(cfg.master_uri, 0.25), clock=self._now)
         for arm in ARMS:
@@ -110,6 +122,11 @@ class RosPair:
     def _now(self) -> float:
         return time.monotonic() - self._t0
 
+    @staticmethod
+    def _channels(t: ArmTopics) -> tuple[str, ...]:
+        """The readings that must stay fresh: joints, sclera force, and the pose if used."""
+        return (*REQUIRED, "pose") if t.pose else REQUIRED
+
     def _connect_arm(self, arm: str, t: ArmTopics) -> None:
         rospy = self._rospy
         sub = []
@@ -123,9 +140,9 @@ class RosPair:
             self._subs.append(rospy.Subscriber(topic, msgs.msg_class(type_name), cb,
                                                callback_args=arm, queue_size=1,
                                                tcp_nodelay=True))
-        for topic, type_name in msgs.command_types(t).items():
-            self._pubs[topic] = rospy.Publisher(topic, msgs.msg_class(type_name), queue_size=10,
-                                                tcp_nodelay=True)
+        topic = self._signers[arm].topic
+        self._pubs[arm] = rospy.Publisher(topic, msgs.msg_class(auth.SIGNED_TYPE),
+                                          queue_size=10, tcp_nodelay=True)
 
     def _install_sigterm(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -137,7 +154,10 @@ class RosPair:
 
     # rospy callbacks: store immutable tuples, stamped on this process's clock
     def _on_pose(self, msg: Any, arm: str) -> None:
-        self._latest[arm]["pose"] = (self._now(), msgs.read_pose(msg, self.config.topics[arm]))
+        g = msgs.read_pose(msg, self.config.topics[arm])
+        t = self._now()
+        self._latest[arm]["pose"] = (t, g)
+        self.watchdog.feed(f"{arm}/pose", t)
 
     def _on_joints(self, msg: Any, arm: str) -> None:
         q, qd = msgs.read_joints(msg, self.config.topics[arm])
@@ -165,10 +185,12 @@ class RosPair:
             pass
 
     def _publish(self, twists: dict[str, NDArray[np.float64]]) -> None:
+        """Sign and publish (6,) twists [m/s, rad/s] in command axes, one message per arm."""
+        cls = msgs.msg_class(auth.SIGNED_TYPE)
         for arm, tw in twists.items():
-            topics = self.config.topics[arm]
-            for topic, m in msgs.make_command(tw, topics):
-                self._pubs[topic].publish(m)
+            t = self.config.topics[arm]
+            units = np.concatenate([tw[:3] / t.length_scale_m, tw[3:] / t.angular_scale_radps])
+            self._pubs[arm].publish(self._signers[arm].sign(units, cls()))
 
     def _publish_zero(self) -> None:
         """Zero velocity on every arm; never raises (called by the watchdog and on errors)."""
@@ -183,7 +205,8 @@ class RosPair:
         out = []
         for arm in ARMS:
             t = self.config.topics[arm]
-            for ch, topic in (("joints", t.joints), ("sclera_force", t.sclera_force)):
+            for ch in self._channels(t):
+                topic = getattr(t, ch)
                 got = self._latest[arm].get(ch)
                 if got is None or got[0] <= since_s:
                     out.append(topic)
@@ -278,8 +301,9 @@ class RosPair:
         nan5, nan3 = np.full(5, math.nan), np.full(3, math.nan)
         jt, q, qd = latest.get("joints", (-math.inf, nan5, nan5))
         ft, f, depth = latest.get("sclera_force", (-math.inf, np.full(2, math.nan), math.nan))
-        if "pose" in latest:
-            pose = latest["pose"][1]
+        if self.config.topics[arm].pose:
+            pt, pose = latest.get("pose", (-math.inf, np.full((4, 4), math.nan)))
+            jt = min(jt, pt)  # the pose is read with the joints: the older stamp stands for both
         elif np.all(np.isfinite(q)):
             pose = self.kin[arm].forward(q)  # no pose topic: forward kinematics, Eq. (1)
         else:
@@ -312,21 +336,32 @@ class RosPair:
                 elif self.config.topics[arm].command_frame != "body":
                     tw = np.zeros(6)
             twists[arm] = tw
-        with self.watchdog._lock:  # a trip can't slip between the check and the publish
-            if self.watchdog.fault is not None:
-                pass
-            else:
-                try:
-                    self._publish(twists)
-                except Exception as err:
-                    self._publish_zero()
-                    raise RobotConnectionError(f"publishing the command failed: {err}") from err
-                now = self._now()
-                self.commands_sent += 1
-                self._pub_times.append(now)
-                self._latency.append(now - obs.time_s)
-                self.watchdog.commanded(now, any(np.any(t != 0) for t in twists.values()))
+        now = self._publish_checked(twists)
+        if now is not None:
+            self.commands_sent += 1
+            self._pub_times.append(now)
+            self._latency.append(now - obs.time_s)
         self._raise_if_faulted()
+
+    def _publish_checked(self, twists: dict[str, NDArray[np.float64]]) -> float | None:
+        """Publish unless tripped or a required reading is older than the bound (then trip:
+        zero). Returns the publish time, or None. Called by :meth:`apply` only."""
+        wd = self.watchdog
+        with wd._lock:  # a trip can't slip between the check and the publish
+            old = wd.too_old(self._now()) if wd.armed else []
+            if wd.fault is not None:
+                return None
+            if old:  # never command on readings older than the bound, whatever the loop did
+                wd.trip(wd.stale_reason(old), self._now())
+                return None
+            try:
+                self._publish(twists)
+            except Exception as err:
+                self._publish_zero()
+                raise RobotConnectionError(f"publishing the command failed: {err}") from err
+            now = self._now()
+            wd.commanded(now, any(np.any(t != 0) for t in twists.values()))
+            return now
 
     def stop(self) -> None:
         """Publish zero velocity now (errors, pauses)."""

@@ -22,6 +22,11 @@ channel            default type                    content and units
 ``angular_cmd``    geometry_msgs/Vector3           commanded angular velocity; rad/s
 =================  ==============================  =========================================
 
+The client publishes no command on ``linear_cmd`` / ``angular_cmd`` itself: it signs each one
+and sends it as ``geometry_msgs/TwistStamped`` on ``<linear_cmd>/signed``, and the robot side
+(the stand-in, or :mod:`sherlearn.ros.gate` beside a real controller, which forwards to these
+topics in these types) obeys only those (:mod:`sherlearn.ros.auth`).
+
 ``sclera_force`` and ``tip_force`` carry no header, so the backend stamps each reading with its
 own receive time: staleness is judged on the backend's clock, never on another machine's.
 """
@@ -118,8 +123,8 @@ class RosPairConfig:
     Attributes:
         master_uri: the ROS master; default ``$ROS_MASTER_URI`` or http://127.0.0.1:11311.
         control_dt_s: command period (100 Hz: the SHER command loop, DESIGN.md section 3).
-        stale_after_s: watchdog bound: an arm whose joints or sclera force are older than this
-            stops the pair (zero velocity published, the episode fails). The safety layer
+        stale_after_s: watchdog bound: an arm whose joints, sclera force or pose (when a pose
+            topic is set) are older than this stops the pair (zero velocity published, the episode fails). The safety layer
             itself stops an arm whose force is 50 ms old; this bound is the last line.
             Default 0.10 s, or ``$SHERLEARN_ROS_STALE_AFTER_S`` (a loaded shared machine
             running the stand-in can stall its node for more than 100 ms).
@@ -133,6 +138,8 @@ class RosPairConfig:
             ``""`` on a real pair that has no such source (then the target entries are NaN).
         reset_topic: where episode resets are sent to the stand-in (``""``: none).
         node_name: the ROS node name (made anonymous).
+        key_file: the command key shared with the robot side (:mod:`sherlearn.ros.auth`);
+            ``""``: ``$SHERLEARN_ROS_KEY``, ``$SHERLEARN_ROS_KEY_FILE`` or the default file.
     """
 
     master_uri: str = ""
@@ -145,6 +152,7 @@ class RosPairConfig:
     task_topic: str = "/sherlearn/task"
     reset_topic: str = "/sherlearn/reset"
     node_name: str = "sherlearn"
+    key_file: str = ""
 
     def __post_init__(self) -> None:
         if not self.master_uri:

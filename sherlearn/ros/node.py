@@ -15,12 +15,13 @@ import subprocess
 import tempfile
 import time
 import xmlrpc.client
+from collections.abc import Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 from urllib.parse import urlparse
 
-from sherlearn.errors import MissingDependencyError, RobotConnectionError
+from sherlearn.errors import ConfigError, MissingDependencyError, RobotConnectionError
 
 _NODE: dict[str, str] = {}  # the node of this process: {"name": ..., "master": ...}
 
@@ -93,15 +94,76 @@ def ensure_node(name: str, master_uri: str, timeout_s: float = 5.0) -> ModuleTyp
                                        "process to reconnect")
         return rospy
     check_master(master_uri, timeout_s)
+    addr = node_address(master_uri, os.environ)
     os.environ["ROS_MASTER_URI"] = master_uri
-    host = urlparse(master_uri).hostname or ""
-    if host.startswith("127.") or host == "localhost":
-        # rospy advertises the machine's hostname otherwise, which need not resolve.
-        if "ROS_IP" not in os.environ and "ROS_HOSTNAME" not in os.environ:
-            os.environ["ROS_IP"] = "127.0.0.1"
+    if not os.environ.get("ROS_IP") and not os.environ.get("ROS_HOSTNAME"):
+        os.environ["ROS_IP"] = addr  # what rospy advertises; it would bind every interface
+    _bind_only(addr)
     rospy.init_node(name, anonymous=True, disable_signals=True, disable_rosout=True)
-    _NODE.update(name=rospy.get_name(), master=master_uri)
+    _NODE.update(name=rospy.get_name(), master=master_uri, address=addr)
     return rospy
+
+
+def _is_loopback(host: str) -> bool:
+    return host.startswith("127.") or host in ("localhost", "::1")
+
+
+def node_address(master_uri: str, environ: Mapping[str, str]) -> str:
+    """The one IPv4 address this process's node listens on (rospy's servers bind only it).
+
+    - ``ROS_IP`` or ``ROS_HOSTNAME`` named: that address (a host name resolved);
+    - nothing named and a loopback master: 127.0.0.1;
+    - nothing named and a master elsewhere: the address of the interface that routes to the
+      master (the one the master and the robots reach us on; found with a UDP ``connect``,
+      which sends nothing). rospy alone would bind every interface (0.0.0.0) here.
+
+    Raises:
+        ConfigError: ROS_IPV6 on, a name that does not resolve, or a loopback address named
+            with a master on another machine (it could not reach us), in one line each.
+    """
+    if environ.get("ROS_IPV6", "").lower() == "on":
+        raise ConfigError("ROS_IPV6=on is not supported by sherlearn's ROS nodes; unset it")
+    host = urlparse(master_uri).hostname or ""
+    named = environ.get("ROS_IP") or environ.get("ROS_HOSTNAME") or ""
+    if named:
+        what = "ROS_IP" if environ.get("ROS_IP") else "ROS_HOSTNAME"
+        try:
+            addr = socket.gethostbyname(named)
+        except OSError:
+            raise ConfigError(f"{what}={named} does not resolve to an address of this "
+                              "machine; set ROS_IP to one") from None
+        if _is_loopback(addr) and not _is_loopback(host):
+            raise ConfigError(f"{what}={named} is loopback but the ROS master {master_uri} is "
+                              "on another machine, which could not reach this node; set ROS_IP "
+                              "to this machine's address on the robots' network")
+        return addr
+    if _is_loopback(host):
+        return "127.0.0.1"
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.connect((host, urlparse(master_uri).port or 11311))
+            return str(s.getsockname()[0])
+    except OSError as err:
+        raise ConfigError(f"no route from this machine to the ROS master {master_uri} ({err}); "
+                          "set ROS_IP to this machine's address on the robots' network") from None
+
+
+def _bind_only(addr: str) -> None:
+    """Make rospy's XML-RPC and TCPROS servers bind ``addr`` alone (rospy binds 0.0.0.0 for any
+    non-loopback ROS_IP). Both look ``rosgraph.network.get_bind_address`` up at call time."""
+    import rosgraph.network  # type: ignore[import-not-found, unused-ignore]
+
+    rosgraph.network.get_bind_address = lambda address=None: addr
+
+
+def system_publishers(uri: str, topics: list[str], timeout_s: float = 0.5) -> dict[str, list[str]]:
+    """Topic -> the nodes the master lists as its publishers (XML-RPC ``getSystemState``)."""
+    proxy = xmlrpc.client.ServerProxy(uri, transport=_TimeoutTransport(timeout_s))
+    answer: Any = proxy.getSystemState("/sherlearn_probe")
+    code, _msg, state = answer
+    if code != 1:
+        raise OSError(f"master answered getSystemState with code {code!r}")
+    return {topic: list(nodes) for topic, nodes in state[0] if topic in topics}
 
 
 def free_port() -> int:

@@ -3,19 +3,21 @@
 It plays the physical SHER pair *and* its Galil joint servo, so the whole real path (rospy, a
 real ``roscore``, the topics and units of :mod:`sherlearn.ros.config`, the watchdog) runs in CI::
 
-    client (RosPair): SafetyLayer -> SafeCommand -> body twist -> Vector3 topics
+    client (RosPair): SafetyLayer -> SafeCommand -> body twist -> signed TwistStamped
     ----------------------------------- the robot-side boundary -----------------------------------
-    stand-in: latest twist per arm (zero if older than command_timeout_s, as a servo drive would)
-      -> q_dot = J_SB(q)^+ V^b (the robot's resolved-rate step) -> clip to the joint speed limits
+    stand-in: CommandGate per arm (gate.py): signature, freshness, order (auth.py) -> latest
+      accepted twist (zero if older than command_timeout_s, as a servo drive would)
+      -> the robot's own limits on its own readings: q_dot = J_SB(q)^+ V^b scaled to the joint
+         speed limits; stop when |F_s| > 120 mN and the command pushes further
       -> SimPair._drive(q_dot) (the servo) -> MuJoCo -> FBG model -> publish joints, FrameEE,
          sclera and tip force; and the trial's state on the task topic (sim truth, for eval)
+    the plain command topics (Vector3): listened to only to log who sends unsigned commands
 
 Why ``SimPair._drive`` and not ``SimPair.apply``: ``apply`` takes a :class:`SafeCommand`, the
 currency of sherlearn's side. Across the ROS boundary the robot receives plain twists, as a real
-SHER does, and its servo moves; the stand-in is that robot. Every twist it receives was made by
-the client's safety layer: ``RosPair.apply`` is the client's only publisher of commands and it
-takes only a verified SafeCommand (tests pin both). The stand-in never runs a safety layer of its
-own: the robot does not filter a second time.
+SHER does, and its servo moves; the stand-in is that robot. It trusts no publisher: only a
+command signed with the shared key (which ``RosPair.apply`` alone uses, after verifying a
+SafeCommand) moves it, and then only within its own limits, which a healthy client never meets.
 """
 
 from __future__ import annotations
@@ -25,14 +27,15 @@ import time
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from sherlearn.env.sim import SimPair
 from sherlearn.env.task import VesselTrial, vessel_order_text
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
 from sherlearn.ros import msgs
-from sherlearn.ros.config import ArmTopics, RosPairConfig
+from sherlearn.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key
+from sherlearn.ros.config import RosPairConfig
+from sherlearn.ros.gate import CommandGate, Limited, RobotLimits, subscribe_plain
 from sherlearn.ros.node import ensure_node
 
 
@@ -43,18 +46,30 @@ class StandIn:
         config: the same topics and rates the client uses.
         command_timeout_s: a twist older than this is taken as zero (the servo's own timeout).
         seed: seed of the first trial; later ones come with each reset message.
+        key: the shared command key (default: :func:`sherlearn.ros.auth.load_key` of
+            ``config.key_file``, made when missing).
+        max_age_s: freshness window of a signed command.
+        log: where the node's one-line notes go.
     """
 
     def __init__(self, config: RosPairConfig | None = None, command_timeout_s: float = 0.1,
-                 seed: int = 0) -> None:
+                 seed: int = 0, key: bytes | None = None, max_age_s: float = MAX_AGE_S,
+                 log: Any = None) -> None:
         self.config = cfg = config or RosPairConfig()
         self.command_timeout_s = command_timeout_s
+        key = key if key is not None else load_key(cfg.key_file or None, create=True)
+        self._log = log or (lambda s: print(f"sherlearn standin: {s}", flush=True))
+        self.gates = {arm: CommandGate(arm, cfg.topics[arm], key,
+                                       RobotLimits.for_arm(arm, command_timeout_s=command_timeout_s),
+                                       max_age_s)
+                      for arm in ARMS}
+        self.last: dict[str, Limited] = {}
+        self._dropped: set[tuple[str, str]] = set()
         rospy = ensure_node("sherlearn_standin", cfg.master_uri, cfg.connect_timeout_s)
         self._rospy = rospy
         self.sim = SimPair(AllParams(sim=SimParams(control_dt_s=cfg.control_dt_s)))
         self.trial = VesselTrial(self.sim, self.sim.params.eye)
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
-        self._cmd: dict[str, dict[str, tuple[float, Any]]] = {a: {} for a in ARMS}
         self._pending_reset: dict[str, Any] | None = None
         self.episode: int = 0
         self.seed: int | None = seed
@@ -73,9 +88,10 @@ class StandIn:
                 pubs["tip_force"] = rospy.Publisher(t.tip_force, msgs.msg_class(t.force_type),
                                                     queue_size=2)
             self._pubs[arm] = pubs
-            for topic, type_name in msgs.command_types(t).items():
-                rospy.Subscriber(topic, msgs.msg_class(type_name), self._on_command,
-                                 callback_args=(arm, topic), queue_size=1, tcp_nodelay=True)
+            rospy.Subscriber(self.gates[arm].topic, msgs.msg_class(SIGNED_TYPE),
+                             self._on_command, callback_args=arm, queue_size=10,
+                             tcp_nodelay=True)
+            subscribe_plain(rospy, self.gates[arm], self._log)
         self._task_pub = (rospy.Publisher(cfg.task_topic, string, queue_size=2)
                           if cfg.task_topic else None)
         if cfg.reset_topic:
@@ -83,10 +99,16 @@ class StandIn:
         self._reset(seed, 0)
 
     # ------------------------------------------------------------------ callbacks
-    def _on_command(self, msg: Any, args: tuple[str, str]) -> None:
-        arm, topic = args
-        self._cmd[arm][topic] = (time.monotonic(), msg)
-        self.commands_received += 1
+    def _on_command(self, msg: Any, arm: str) -> None:
+        gate = self.gates[arm]
+        verdict = gate.receive(msg)
+        self.commands_received += verdict.ok
+        if not verdict.ok:
+            caller = str(getattr(msg, "_connection_header", {}).get("callerid", "?"))
+            if (verdict.reason, caller) not in self._dropped:
+                self._dropped.add((verdict.reason, caller))
+                self._log(f"dropping commands on {gate.topic} from {caller} (a claimed name): "
+                          f"{verdict.reason.replace('_', ' ')}")
 
     def _on_reset(self, msg: Any) -> None:
         try:
@@ -100,36 +122,16 @@ class StandIn:
         self.sim.reset(seed=seed)
         self.trial.reset(np.random.default_rng(seed))
         self.seed, self.episode = seed, episode
-        for arm in ARMS:
-            self._cmd[arm].clear()
+        for gate in self.gates.values():
+            gate.clear()
 
     # ------------------------------------------------------------------ the robot
-    def twist(self, arm: str, now: float) -> NDArray[np.float64]:
-        """The arm's latest commanded twist in {B} [m/s, rad/s]; zero when stale or missing."""
-        t: ArmTopics = self.config.topics[arm]
-        got = self._cmd[arm]
-        if t.command_type == "vector3_pair":
-            lin, ang = got.get(t.linear_cmd), got.get(t.angular_cmd)
-            if lin is None or ang is None:
-                return np.zeros(6)
-            stamp = min(lin[0], ang[0])
-            tw = msgs.read_command(lin[1], ang[1], t)
-        else:
-            one = got.get(t.linear_cmd)
-            if one is None:
-                return np.zeros(6)
-            stamp, tw = one[0], msgs.read_command(one[1], None, t)
-        if now - stamp > self.command_timeout_s or not np.all(np.isfinite(tw)):
-            return np.zeros(6)
-        rot = self.sim.reading(arm).tip_pose[:3, :3]
-        return msgs.command_to_body(tw, rot, t)
-
-    def servo(self, arm: str, twist_b: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Resolved rate: q_dot = J_SB(q)^+ V^b, clipped to the joint speed limits."""
-        q = self.sim.reading(arm).q
-        qd, *_ = np.linalg.lstsq(self.kin[arm].body_jacobian(q), twist_b, rcond=None)
-        lim = ROBOTS[arm].qd_max
-        return np.asarray(np.clip(qd, -lim, lim), dtype=float)
+    def command(self, arm: str, now: float) -> Limited:
+        """The arm's joint velocities now: its gate on the latest accepted command and the
+        robot's own readings (the FBG sclera force and depth, the joint encoders)."""
+        r = self.sim.reading(arm)
+        return self.gates[arm].command(now, self.kin[arm].body_jacobian(r.q), r.tip_pose[:3, :3],
+                                       r.sclera_force, r.insertion_depth)
 
     def step(self) -> None:
         """One servo tick: commands -> joint velocities -> physics -> published readings."""
@@ -138,8 +140,8 @@ class StandIn:
             seed = req.get("seed")
             self._reset(None if seed is None else int(seed), int(req.get("episode", 0)))
         now = time.monotonic()
-        qd = {arm: self.servo(arm, self.twist(arm, now)) for arm in ARMS}
-        self.sim._drive(qd)  # the robot-side boundary: see the module docstring
+        self.last = {arm: self.command(arm, now) for arm in ARMS}
+        self.sim._drive({arm: lim.qd for arm, lim in self.last.items()})  # the robot-side boundary: see the module docstring
         truth = self.sim.truth()
         self.trial.update(truth, self.sim.reading("right").insertion_depth)
         self.publish(truth)

@@ -3,8 +3,10 @@
 It runs in its own thread on absolute 10 ms deadlines, apart from the control loop, so a stuck
 policy or a blocked loop cannot keep the last twist running::
 
-    readings (per arm: joints, sclera force) --age > stale_after_s------> trip
-        (judged while the loop commands; a loop that stalled itself gets stale_after_s of grace)
+    readings (per arm: joints, sclera force, pose) --age > stale_after_s--> trip
+        (age = now - stamp of the last message, always, on one monotonic clock; judged while
+        the loop commands, and by the backend before every publish, so a loop that resumes
+        after a stall of its own meets its readings' true age at once)
     master getPid (own thread)             --silent > master_timeout_s--> trip
     commands                               --age > command_timeout_s---> publish zero (no trip)
     trip -> publish zero velocity on every arm, latch the reason; the backend then raises
@@ -49,12 +51,12 @@ class Watchdog:
         self.seen: dict[str, float] = {c: -float("inf") for c in channels}
         self.master_ok_s = now
         self.last_command_s = now
-        self.resumed_s = now
+        self.max_late_s = 0.0
         self._zeroed = True
         self.armed = False
         self.fault: str | None = None
         self.trip_s: float | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # the backend holds it around check-and-publish
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
 
@@ -64,8 +66,6 @@ class Watchdog:
 
     def commanded(self, t_s: float, nonzero: bool) -> None:
         """The control loop sent a command (zero or not) at ``t_s``."""
-        if t_s - self.last_command_s > self.command_timeout_s:
-            self.resumed_s = t_s  # the loop itself had stalled: readings get a fresh grace
         self.last_command_s = t_s
         self._zeroed = not nonzero
 
@@ -84,15 +84,23 @@ class Watchdog:
             self.master_ok_s = self._clock()
 
     # ------------------------------------------------------------------ checks
+    def too_old(self, now: float) -> list[tuple[str, float]]:
+        """(channel, age) of the readings older than the bound: age = now - stamp, nothing
+        else (a stall of the loop or of this thread does not restart it)."""
+        return [(c, now - t) for c, t in self.seen.items() if not now - t <= self.stale_after_s]
+
     def stale(self, now: float) -> list[tuple[str, float]]:
-        """Readings older than the bound, judged only while the control loop runs (a stalled
-        loop's robots were already zeroed by the command timeout, and its own stall must not
-        read as a dead robot) and counted from when the loop last resumed."""
+        """:meth:`too_old`, while the control loop commands; a loop silent for longer than
+        ``command_timeout_s`` has had its robots zeroed already, and its first command after
+        the silence meets the readings' true age (the backend checks before publishing)."""
         if now - self.last_command_s > self.command_timeout_s:
             return []
-        since = self.resumed_s
-        return [(c, now - t) for c, t in self.seen.items()
-                if now - max(t, since) > self.stale_after_s]
+        return self.too_old(now)
+
+    def stale_reason(self, old: list[tuple[str, float]]) -> str:
+        names = ", ".join(f"{c} {age * 1e3:.0f} ms" for c, age in old)
+        return (f"robot readings went stale ({names} old; bound {self.stale_after_s * 1e3:.0f} "
+                "ms): is the robot node running?")
 
     def check(self, now: float) -> str | None:
         """One watchdog tick: trips (and returns the reason) or zeroes an idle command."""
@@ -102,9 +110,7 @@ class Watchdog:
         if self.armed:
             old = self.stale(now)
             if old:
-                names = ", ".join(f"{c} {age * 1e3:.0f} ms" for c, age in old)
-                reason = (f"robot readings went stale ({names} old; bound "
-                          f"{self.stale_after_s * 1e3:.0f} ms): is the robot node running?")
+                reason = self.stale_reason(old)
         if reason is None and self._probe is not None and now - self.master_ok_s > self.master_timeout_s:
             reason = (f"the ROS master stopped answering ({now - self.master_ok_s:.2f} s; bound "
                       f"{self.master_timeout_s:.2f} s)")
@@ -143,7 +149,9 @@ class Watchdog:
     def _run(self) -> None:
         next_s = self._clock()
         while not self._stop.is_set():
-            self.check(self._clock())
+            now = self._clock()
+            self.max_late_s = max(self.max_late_s, now - next_s)
+            self.check(now)
             next_s += WATCHDOG_PERIOD_S
             delay = next_s - self._clock()
             if delay < -WATCHDOG_PERIOD_S:  # fell behind: realign, never burst
