@@ -17,6 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--master-uri", default=None,
                    help="ROS master (default $ROS_MASTER_URI or http://127.0.0.1:11311)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--key-file", default=None,
+                   help="the command key shared with the client (default $SHERLEARN_ROS_KEY_FILE "
+                   "or ~/.config/sherlearn/ros_command.key; made when missing); the stand-in "
+                   "obeys only commands signed with it")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds (default: run until interrupted)")
     p.set_defaults(func=run)
@@ -26,7 +30,8 @@ def run(args: argparse.Namespace) -> int:
     from sherlearn.ros.config import RosPairConfig
     from sherlearn.ros.standin import StandIn
 
-    cfg = RosPairConfig(**({"master_uri": args.master_uri} if args.master_uri else {}))
+    cfg = RosPairConfig(**({"master_uri": args.master_uri} if args.master_uri else {}),
+                        key_file=args.key_file or "")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     node = StandIn(cfg, seed=args.seed)
     print(f"sherlearn standin: simulating the SHER pair on {cfg.master_uri} "
@@ -34,4 +39,6 @@ def run(args: argparse.Namespace) -> int:
     ticks = node.spin(args.duration)
     print(f"sherlearn standin: {ticks} ticks, {node.commands_received} commands received",
           flush=True)
+    for gate in node.gates.values():
+        print(f"sherlearn standin: {gate.summary()}", flush=True)
     return 0
