@@ -5,8 +5,9 @@
 Prints: the achieved command rate and period jitter (absolute 10 ms deadlines), the latency
 from an observation to the command computed from it (policy + safety layer + publish), and the
 one-way transport latency publish -> subscriber callback over loopback TCP (a subscriber in the
-same process, matched in order), beside rospy.Rate's achieved rate measured in the same run (the
-peer DESIGN.md section 7 says drops ticks once behind).
+same process on the signed command topic, matched in order), beside rospy.Rate's achieved rate
+measured in the same run (the peer DESIGN.md section 7 says drops ticks once behind), and what
+signing a command costs (HMAC-SHA256, sherlearn.ros.auth).
 """
 
 from __future__ import annotations
@@ -27,11 +28,17 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     # the stand-in's node stalls past 100 ms now and then on a loaded shared machine
     os.environ.setdefault("SHERLEARN_ROS_STALE_AFTER_S", "0.3")
+    import tempfile
+    from pathlib import Path
+
+    from sherlearn.ros.auth import KEY_FILE_ENV, new_key_file
     from sherlearn.ros.node import RosCore
 
-    with RosCore() as core:
+    with RosCore() as core, tempfile.TemporaryDirectory() as tmp:
+        os.environ[KEY_FILE_ENV] = str(new_key_file(Path(tmp) / "command.key"))
         standin = subprocess.Popen([sys.executable, "-m", "sherlearn", "standin", "--master-uri",
-                                    core.uri], env=core.env, stdout=subprocess.DEVNULL)
+                                    core.uri], env={**core.env, **os.environ},
+                                   stdout=subprocess.DEVNULL)
         try:
             run(core.uri, args.seconds)
         finally:
@@ -41,15 +48,15 @@ def main() -> None:
 
 def run(uri: str, seconds: float) -> None:
     from sherlearn.robot_factory import make_env
-    from sherlearn.ros import msgs
+    from sherlearn.ros import auth, msgs
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     env = make_env("ros", time_limit_s=seconds, master_uri=uri, connect_timeout_s=30)
     pair = env.backend
     rospy = pair._rospy
     recv: list[float] = []
-    topic = pair.config.topics["right"].linear_cmd
-    sub = rospy.Subscriber(topic, msgs.msg_class("geometry_msgs/Vector3"),
+    topic = auth.signed_topic(pair.config.topics["right"].linear_cmd)
+    sub = rospy.Subscriber(topic, msgs.msg_class(auth.SIGNED_TYPE),
                            lambda _m: recv.append(time.monotonic() - pair._t0), tcp_nodelay=True,
                            queue_size=1000)
     sent: list[float] = []
@@ -81,6 +88,11 @@ def run(uri: str, seconds: float) -> None:
         rate.sleep()
         ticks += 1
     peer_hz = ticks / (time.monotonic() - t0)
+    signer, cls, tw = pair._signers["right"], msgs.msg_class(auth.SIGNED_TYPE), np.ones(6)
+    t0 = time.perf_counter()
+    for _ in range(10_000):
+        signer.sign(tw, cls())
+    sign_us = (time.perf_counter() - t0) / 10_000 * 1e6
     sub.unregister()
     env.close()
     rospy.signal_shutdown("benchmark done")
@@ -92,6 +104,7 @@ def run(uri: str, seconds: float) -> None:
           f"ratio={s['rate_hz'] / peer_hz:.3f}  [absolute deadlines vs rospy.Rate(100)]")
     print(f"observation -> command: p50 {s['latency_p50_ms']:.2f} ms, p99 "
           f"{s['latency_p99_ms']:.2f} ms")
+    print(f"signing one command (HMAC-SHA256 + TwistStamped): {sign_us:.1f} us")
     if one_way.size:
         print(f"publish -> callback (loopback TCP, tcp_nodelay): p50 "
               f"{np.percentile(one_way, 50):.2f} ms, p99 {np.percentile(one_way, 99):.2f} ms "
