@@ -35,7 +35,9 @@ IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 @pytest.fixture
 def dev():
-    d = NetworkDevice(host="127.0.0.1", port=0, key=KEY, timeout_s=0.5, window=8)
+    # bounds wider than the defaults (0.2 s): a loaded test machine must not turn a replay
+    # into a stale datagram; the stale test steps over this bound, not the default one
+    d = NetworkDevice(host="127.0.0.1", port=0, key=KEY, timeout_s=1.0, window=8, max_age_s=1.0)
     d.open()
     yield d
     d.close()
@@ -166,7 +168,7 @@ def test_reordered_within_the_window_is_taken_once_beyond_it_dropped(dev, attack
 def test_stale_and_future_datagrams_are_dropped_counted_and_move_nothing(dev,
                                                                         attacker) -> None:
     now = time.time()
-    attacker.sendto(message(10**6, 0.05, t_s=now - 0.5).encode(KEY), dev.address)  # stale
+    attacker.sendto(message(10**6, 0.05, t_s=now - 1.5).encode(KEY), dev.address)  # stale
     attacker.sendto(message(10**6 + 1, 0.05, t_s=now + 1.0).encode(KEY), dev.address)  # future
     rd = settle(dev, 2)
     assert dev.drops.stale == 1 and dev.drops.future == 1 and dev.drops.total == 2
