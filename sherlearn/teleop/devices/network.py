@@ -29,6 +29,14 @@ within ``max_future_s`` (NTP or chrony on a LAN: about a millisecond); if they d
 datagram is dropped as stale or future and the reason says by how much the clocks differ. If an
 arm's newest datagram was sent more than ``timeout_s`` ago, that arm gets no sample and the
 reason says how long the stream has been silent: the arm holds.
+
+What it defends against: a sender without the key, on this computer or the network, driving an
+arm with forged or altered datagrams (issue 18: one datagram with seq 10^15 from another local
+socket took the right arm); a captured datagram replayed (the window) or delayed, or replayed
+after the window forgot it (the age bound). What it does not: anyone who holds the key is a
+sender (and can jump the sequence numbers); poses travel in the clear; a flood costs each read
+at most ``MAX_PER_READ`` datagrams (about 2 us each when forged) and can crowd the real stream
+out of the socket buffer, so that the arm holds: it fails safe.
 """
 
 from __future__ import annotations
