@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 
 class SherlearnError(Exception):
     """Base of every error sherlearn raises on purpose."""
@@ -33,3 +35,18 @@ class MissingDependencyError(SherlearnError, ImportError):
 
 class CheckpointError(SherlearnError):
     """A policy checkpoint is missing, unreadable, or does not match the environment's features."""
+
+
+def parse_error(path: object, err: Exception) -> str:
+    """One line for a YAML or JSON file that does not parse: ``FILE:LINE:COLUMN: what``.
+
+    YAML's own message spans several lines (the context, the problem, a caret drawing);
+    this keeps the position and the problem. ``err`` is a ``yaml.MarkedYAMLError`` or a
+    ``json.JSONDecodeError`` (yaml's duck-typed, so this module does not import it)."""
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    if mark is not None:  # yaml: 0-based line and column
+        what = getattr(err, "problem", None) or getattr(err, "context", None) or str(err)
+        return f"{path}:{mark.line + 1}:{mark.column + 1}: {what}"
+    if isinstance(err, json.JSONDecodeError):
+        return f"{path}:{err.lineno}:{err.colno}: {err.msg}"
+    return f"{path}: {' '.join(str(err).split())}"

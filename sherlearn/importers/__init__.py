@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from sherlearn.errors import DatasetError
+from sherlearn.errors import ConfigError, DatasetError
 from sherlearn.importers.bag import TopicMap, is_bag, load_topic_map, read_bag
 from sherlearn.importers.csv_log import (
     ColumnMap,
@@ -93,6 +93,11 @@ def choose_fps(episodes: list[Episode], fps: int | None) -> int:
     rates = [(e.condition.get("file", "?"), e.rate_hz) for e in episodes if e.rate_hz]
     if fps is None:
         fps = int(round(rates[0][1])) if rates else 100
+        if fps < 1:
+            raise DatasetError(f"{rates[0][0]}: rows come at {rates[0][1]:.2g} Hz, below 1 fps; "
+                               "pass --fps")
+    elif fps < 1:
+        raise ConfigError(f"--fps must be a positive integer, got {fps}")
     for name, rate in rates:
         assert rate is not None
         if abs(rate - fps) / fps > RATE_TOLERANCE:
@@ -108,6 +113,8 @@ def import_paths(paths: list[str | Path], root: str | Path, *, fps: int | None =
     """Import sources into the dataset at ``root`` (new, or appended to with ``resume``)."""
     from sherlearn.record.dataset import EpisodeWriter
 
+    if fps is not None and fps < 1:
+        raise ConfigError(f"--fps must be a positive integer, got {fps}")
     if fps is None and topic_map is not None and topic_map.fps:
         fps = topic_map.fps
     csv_first = read_sources([p for p in expand(paths) if not is_bag(p)], column_map)

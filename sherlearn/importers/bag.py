@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.errors import ConfigError, DatasetError
+from sherlearn.errors import ConfigError, DatasetError, parse_error
 from sherlearn.importers.frames import Episode, blank, put
 from sherlearn.params import ARMS
 from sherlearn.ros import msgs
@@ -56,15 +56,19 @@ class TopicMap:
         if not isinstance(raw, dict):
             raise ConfigError(f"{where}: expected a mapping with `arms:` (and optional fps, "
                               "task_topic)")
-        if unknown := sorted(set(raw) - {"arms", "task_topic", "fps"}):
+        if unknown := sorted(map(str, set(raw) - {"arms", "task_topic", "fps"})):
             raise ConfigError(f"{where}: unknown keys {', '.join(unknown)}; known: arms, "
                               "fps, task_topic")
         arms = default_topics()
         allowed = {f.name for f in fields(ArmTopics)}
+        if not isinstance(raw.get("arms") or {}, dict):
+            raise ConfigError(f"{where}: arms must map right/left to their topics")
         for arm, over in (raw.get("arms") or {}).items():
             if arm not in arms:
                 raise ConfigError(f"{where}: unknown arm {arm!r}; arms are right, left")
-            if bad := sorted(set(over) - allowed):
+            if not isinstance(over, dict):
+                raise ConfigError(f"{where}: arms.{arm} must map field names to topics")
+            if bad := sorted(map(str, set(over) - allowed)):
                 raise ConfigError(f"{where}: arms.{arm}: unknown fields {', '.join(bad)}; "
                                   f"fields: {', '.join(sorted(allowed))}")
             if "joint_names" in over:
@@ -89,7 +93,7 @@ def load_topic_map(path: str | Path) -> TopicMap:
     except OSError as err:
         raise ConfigError(f"cannot read topic map {path}: {err.strerror}") from None
     except Exception as err:  # noqa: BLE001
-        raise ConfigError(f"topic map {path} does not parse: {err}") from None
+        raise ConfigError(f"topic map does not parse: {parse_error(path, err)}") from None
     return TopicMap.from_dict(raw, str(path))
 
 

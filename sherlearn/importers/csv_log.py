@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from sherlearn.errors import ConfigError, DatasetError
+from sherlearn.errors import ConfigError, DatasetError, parse_error
 from sherlearn.importers.frames import Episode, blank, element_index
 
 SHER_ROBOT_LOG: dict[str, Any] = {
@@ -126,7 +126,7 @@ class ColumnMap:
                               "column); see `sherlearn import --print-column-map`")
         known = {"name", "delimiter", "header_prefix", "extra_fields", "time", "task", "arms",
                  "features", "norm_checks"}
-        if unknown := sorted(set(raw) - known):
+        if unknown := sorted(map(str, set(raw) - known)):
             raise ConfigError(f"{where}: unknown keys {', '.join(unknown)}; known: "
                               f"{', '.join(sorted(known))}")
         feats: dict[str, dict[str, Column]] = {}
@@ -188,7 +188,7 @@ def load_column_map(path: str | Path) -> ColumnMap:
         else:
             raw = json.loads(text)
     except Exception as err:  # noqa: BLE001 - yaml and json raise different trees
-        raise ConfigError(f"column map {path} does not parse: {err}") from None
+        raise ConfigError(f"column map does not parse: {parse_error(path, err)}") from None
     return ColumnMap.from_dict(raw, str(path))
 
 
