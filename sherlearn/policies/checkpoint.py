@@ -121,12 +121,13 @@ def read_config(folder: str | Path) -> dict[str, Any]:
                               f"`sherlearn train --dataset DIR --policy bc --output {folder}`")
     try:
         cfg: dict[str, Any] = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise CheckpointError(f"{path} is not valid JSON: {err}") from err
-    if cfg.get("format") != FORMAT:
+    if not isinstance(cfg, dict) or cfg.get("format") != FORMAT:
+        cfg = cfg if isinstance(cfg, dict) else {}
         raise CheckpointError(f"{path} is not a sherlearn policy checkpoint (format "
                               f"{cfg.get('format')!r}, expected {FORMAT!r})")
-    if int(cfg.get("version", 0)) > VERSION:
+    if not isinstance(cfg.get("version", 0), int) or cfg.get("version", 0) > VERSION:
         raise CheckpointError(f"{path} has format version {cfg['version']}; this sherlearn reads "
                               f"up to {VERSION}: upgrade sherlearn")
     if not (folder / WEIGHTS).is_file():
@@ -149,10 +150,58 @@ def load_weights(folder: str | Path, module: nn.Module) -> None:
 
 
 def load_training_state(folder: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]] | None:
+    """The optimizer/RNG tensors and the JSON beside them; None if the folder has neither."""
     folder = Path(folder)
     if not (folder / STATE).is_file() or not (folder / STATE_JSON).is_file():
         return None
-    return load_file(str(folder / STATE)), json.loads((folder / STATE_JSON).read_text())
+    try:
+        tensors = load_file(str(folder / STATE))
+    except Exception as err:  # noqa: BLE001 - safetensors raises its own and OSError
+        raise CheckpointError(f"cannot read {folder / STATE}: {err} (not a safetensors file? "
+                              "train afresh with --force)") from None
+    return tensors, _read_json(folder / STATE_JSON)
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CheckpointError(f"cannot read {path}: {err}") from None
+    if not isinstance(doc, dict):
+        raise CheckpointError(f"{path} holds no JSON object")
+    return doc
+
+
+def _check_safetensors(path: Path) -> None:
+    """Open ``path``'s header only (no tensors are read): a safetensors file, or refused."""
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            f.keys()
+    except Exception as err:  # noqa: BLE001 - safetensors raises its own and OSError
+        raise CheckpointError(f"cannot read {path}: {' '.join(str(err).split())} (not a "
+                              "safetensors file? train afresh with --force)") from None
+
+
+def check_resumable(folder: str | Path, kind: str) -> dict[str, Any]:
+    """Refuse, before anything is built, a folder that ``--resume`` could not continue: its
+    ``config.json`` (a ``kind`` checkpoint), weights and training state are checked (the
+    safetensors headers and the JSON), no tensor is loaded. Returns the config."""
+    folder = Path(folder)
+    if not (folder / CONFIG).is_file():
+        raise CheckpointError(f"--resume: {folder} holds no checkpoint to resume (no {CONFIG})")
+    cfg = read_config(folder)
+    if cfg.get("kind") != kind:
+        raise CheckpointError(f"--resume: {folder} holds a {cfg.get('kind')!r} checkpoint, not "
+                              f"{kind!r}")
+    if not (folder / STATE).is_file() or not (folder / STATE_JSON).is_file():
+        raise CheckpointError(f"--resume: {folder} has weights but no training state ({STATE} "
+                              f"and {STATE_JSON}); train afresh with --force")
+    _check_safetensors(folder / WEIGHTS)
+    _check_safetensors(folder / STATE)
+    _read_json(folder / STATE_JSON)
+    return cfg
 
 
 # ---------------------------------------------------------------- optimizer state without pickle

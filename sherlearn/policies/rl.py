@@ -60,6 +60,9 @@ class RLConfig:
             raise ConfigError(f"algo must be sac or ppo, got {self.algo!r}")
         if self.total_steps < 1 or self.episode_s <= 0:
             raise ConfigError("total_steps must be >= 1 and episode_s > 0")
+        if self.batch_size < 1 or not self.lr > 0 or self.warm_start_steps < 0:
+            raise ConfigError(f"batch_size must be >= 1 (got {self.batch_size}), lr > 0 (got "
+                              f"{self.lr}) and warm_start_steps >= 0")
 
 
 class PolicyInputs(gym.ObservationWrapper):
@@ -281,10 +284,13 @@ def train_rl(args: Any) -> RLReport:
     """``sherlearn train --policy sac|ppo`` (``args`` as the command parses them)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    cfg = RLConfig(algo=args.policy, total_steps=args.steps or 20000, seed=args.seed,
+    def given(value: Any, default: Any) -> Any:  # 0 is refused by RLConfig, not replaced
+        return default if value is None else value
+
+    cfg = RLConfig(algo=args.policy, total_steps=given(args.steps, 20000), seed=args.seed,
                    safety=args.safety, episode_s=args.episode_s,
-                   batch_size=args.batch_size or (256 if args.policy == "sac" else 64),
-                   lr=args.lr or 3e-4, warm_start_steps=args.warm_start_steps if args.dataset else 0)
+                   batch_size=given(args.batch_size, 256 if args.policy == "sac" else 64),
+                   lr=given(args.lr, 3e-4), warm_start_steps=args.warm_start_steps if args.dataset else 0)
     out = Path(args.output)
     columns = None
     if args.dataset is not None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,11 @@ class SupervisedReport:
                 f"process(es); checkpoint in {self.output}/")
 
 
+def _given(value: Any, default: Any) -> Any:
+    """The flag's value if it was given (0 included: refused by the config, not replaced)."""
+    return default if value is None else value
+
+
 def train_supervised(args: Any) -> SupervisedReport:
     """``sherlearn train --policy bc|act|diffusion`` (``args`` as the command parses them)."""
     kind = args.policy
@@ -41,12 +45,15 @@ def train_supervised(args: Any) -> SupervisedReport:
     if args.resume and not (Path(args.output) / "config.json").is_file():
         raise ConfigError(f"--resume: {args.output} holds no checkpoint to resume")
     if args.resume:
-        prev = json.loads((Path(args.output) / "config.json").read_text())
+        from sherlearn.policies.checkpoint import read_config
+
+        prev = read_config(args.output)
         if prev.get("kind") != kind:
             raise ConfigError(f"--resume: {args.output} holds a {prev.get('kind')!r} checkpoint, "
                               f"not {kind!r}")
-    cfg = TrainConfig(steps=args.steps or d["steps"], batch_size=args.batch_size or d["batch_size"],
-                      lr=args.lr or d["lr"], seed=args.seed, save_every=args.save_every,
+    cfg = TrainConfig(steps=_given(args.steps, d["steps"]),
+                      batch_size=_given(args.batch_size, d["batch_size"]),
+                      lr=_given(args.lr, d["lr"]), seed=args.seed, save_every=args.save_every,
                       cosine=getattr(args, "schedule", "cosine") == "cosine")
     seed_everything(args.seed)  # the same initial weights in every process
     keys: tuple[str, ...] = (*DEFAULT_INPUTS, ACTION_KEY)
