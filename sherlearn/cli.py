@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import sys
+from typing import NoReturn
 
 from sherlearn.errors import SherlearnError
 
@@ -32,8 +33,24 @@ Typical workflow:
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (the error and where to look), exit code 2.
+    Subcommand parsers are made by ``add_parser`` with the parent's class, so they are too."""
+
+    commands: dict[str, argparse.ArgumentParser]
+    """The subcommands' parsers, by name (set by :func:`build_parser`)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see `{self.prog} --help`)\n")
+
+
+def one_line(message: object) -> str:
+    """``message`` with its line breaks and runs of blanks folded into single spaces."""
+    return " ".join(str(message).split())
+
+
+def build_parser() -> Parser:
+    parser = Parser(
         prog="sherlearn", description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -47,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # that subcommand is not part of this build
             raise
         mod.register(sub)
+    parser.commands = dict(sub.choices)
     return parser
 
 
@@ -56,11 +74,23 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["demo", *argv]  # no subcommand: the demo, with its flags
-    args = parser.parse_args(argv)
+    try:
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # said by the subcommand's parser, which names its own --help
+            parser.commands.get(args.command, parser).error(f"unrecognized arguments: {' '.join(extra)}")
+    except SystemExit as done:  # --help (0) or a usage error (2), already printed
+        return done.code if isinstance(done.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except SherlearnError as err:
-        print(f"sherlearn {args.command}: error: {err}", file=sys.stderr)
+        print(f"sherlearn {args.command}: error: {one_line(err)}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a file or folder that cannot be read or written
+        if os.environ.get("SHERLEARN_TRACEBACK"):
+            raise
+        where = f": {err.filename}" if err.filename else ""
+        print(f"sherlearn {args.command}: error: {one_line(err.strerror or err)}{where} "
+              "(SHERLEARN_TRACEBACK=1 shows where)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"sherlearn {args.command}: interrupted", file=sys.stderr)

@@ -2,15 +2,11 @@
 
 import json
 
-import pytest
-
 from sherlearn.cli import main
 
 
 def test_help_lists_the_workflow(capsys) -> None:
-    with pytest.raises(SystemExit) as ex:
-        main(["--help"])
-    assert ex.value.code == 0
+    assert main(["--help"]) == 0
     out = capsys.readouterr().out
     for word in ("record", "train", "eval", "demo"):
         assert word in out
@@ -28,6 +24,14 @@ def test_bad_input_is_a_one_line_error(capsys) -> None:
     assert main(["demo", "--episodes", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--episodes" in err[0]
+
+
+def test_a_named_output_is_not_overwritten(tmp_path, capsys) -> None:
+    (tmp_path / "summary.json").write_text("[]")
+    assert main(["demo", "--episodes", "1", "--output", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--force" in err[0]
+    assert (tmp_path / "summary.json").read_text() == "[]"
 
 
 def test_no_subcommand_means_demo_with_its_flags(tmp_path) -> None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sherlearn.commands._args import check_input, check_output_folder, positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -15,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("log", type=Path, help="the .mcap session log")
     p.add_argument("--root", type=Path, required=True, help="dataset folder to write")
     p.add_argument("--repo-id", default=None, help="repo id (default: the session's)")
-    p.add_argument("--fps", type=int, default=None,
+    p.add_argument("--fps", type=positive_int, default=None,
                    help="dataset fps (default: the session's; must divide the log rate)")
     p.add_argument("--resume", action="store_true", help="append to an existing dataset")
     p.add_argument("--salvage", action="store_true",
@@ -26,6 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
+    check_input(args.log, "the session log", folder=False)
+    if args.resume:
+        check_input(args.root, "--resume: the dataset folder --root", folder=True)
+    else:
+        check_output_folder(args.root, "--root", hint="--resume to append to it")
     from sherlearn.record.convert import convert_log
 
     res = convert_log(args.log, args.root, repo_id=args.repo_id, fps=args.fps,

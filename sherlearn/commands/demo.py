@@ -9,6 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from sherlearn.commands._args import check_output_folder, positive_int, seed
+
+DEFAULT_OUTPUT = Path("outputs/demo")
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -17,16 +21,21 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "simulated SHER pair, with the safety layer in the loop; print a table per trial and "
         "write a sclera-force plot.",
     )
-    p.add_argument("--episodes", type=int, default=3, help="number of trials (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--episodes", type=positive_int, default=3, help="number of trials (default 3)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the first trial (default 0)")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
                    help="safety-layer mode (default barrier)")
-    p.add_argument("--output", type=Path, default=Path("outputs/demo"),
-                   help="folder for summary.json and forces.png (default outputs/demo)")
+    p.add_argument("--output", type=Path, default=None,
+                   help="folder for summary.json and forces.png (default outputs/demo, "
+                   "replaced on each run; a folder you name is not overwritten without --force)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite what --output already holds")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    output = args.output or DEFAULT_OUTPUT
+    check_output_folder(output, "--output", force=args.force or args.output is None)
     import gymnasium as gym
     from tqdm import tqdm
 
@@ -35,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from sherlearn.rollout import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    if args.episodes < 1:
+    if args.episodes < 1:  # for callers that build args themselves
         raise ConfigError("--episodes must be >= 1")
     env = gym.make("sherlearn/VesselFollowing-v0", safety=args.safety).unwrapped
     policy = ScriptedSurgeon()
@@ -57,11 +66,11 @@ def run(args: argparse.Namespace) -> int:
         tqdm.write(f"{seed:>5} {str(row['success']):>8} {row['time_s']:>7.2f} "
                    f"{row['right_max_mN']:>13.1f} {row['left_max_mN']:>12.1f}  "
                    f"{' > '.join(row['order'])}")
-    args.output.mkdir(parents=True, exist_ok=True)
-    (args.output / "summary.json").write_text(json.dumps(rows, indent=2))
-    _plot(traces, args.output / "forces.png")
+    output.mkdir(parents=True, exist_ok=True)
+    (output / "summary.json").write_text(json.dumps(rows, indent=2))
+    _plot(traces, output / "forces.png")
     ok = sum(r["success"] for r in rows)
-    print(f"{ok}/{len(rows)} trials completed; summary and force plot in {args.output}/")
+    print(f"{ok}/{len(rows)} trials completed; summary and force plot in {output}/")
     return 0
 
 

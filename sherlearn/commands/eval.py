@@ -6,6 +6,8 @@ import argparse
 import os
 from pathlib import Path
 
+from sherlearn.commands._args import check_output_folder, positive_float, positive_int, seed
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -21,18 +23,20 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from sherlearn.robot_factory import add_robot_arguments
 
     add_robot_arguments(p)
-    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default 10)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default 10)")
     p.add_argument("--output", type=Path, required=True, help="folder for metrics.json")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite what --output already holds (metrics, traces, figures)")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
                    help="safety-layer mode (default barrier)")
     p.add_argument("--record", type=Path, default=None, metavar="DIR",
                    help="also write the rollouts as a LeRobot dataset in DIR (a new folder)")
     p.add_argument("--render", action="store_true",
                    help="write microscope videos to OUTPUT/videos/ (MUJOCO_GL=egl)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--seed", type=seed, default=0, help="seed of the first episode (default 0)")
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all CPU cores)")
-    p.add_argument("--time-limit-s", type=float, default=60.0,
+    p.add_argument("--time-limit-s", type=positive_float, default=60.0,
                    help="episode time limit in seconds (default 60)")
     p.add_argument("--no-figures", action="store_true", help="skip the per-episode PNGs")
     p.set_defaults(func=run)
@@ -41,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def run(args: argparse.Namespace) -> int:
     from sherlearn.errors import ConfigError
 
+    check_output_folder(args.output, "--output", force=args.force)
+    if args.record is not None:
+        check_output_folder(args.record, "--record", hint="a new folder")
+        if args.record.resolve() == args.output.resolve():
+            raise ConfigError("--record and --output must be different folders")
+    if args.robot == "ros" and args.render:
+        raise ConfigError("--render needs the simulated pair; drop it with --robot ros")
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")
     from sherlearn import evaluate as ev
@@ -49,8 +60,6 @@ def run(args: argparse.Namespace) -> int:
     SafetyMode.parse(args.safety)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be >= 1")
-    if args.record is not None and args.record.exists() and any(args.record.iterdir()):
-        raise ConfigError(f"--record {args.record} exists and is not empty; choose a new folder")
     policy = ev.resolve_policy(args.policy)
     condition = {"policy": args.policy, "safety": args.safety}
     jobs = ev.make_jobs(policy, args.episodes, seed=args.seed, safety=args.safety,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sherlearn.commands._args import check_input, check_output_folder, positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -18,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="files or folders (folders: every .csv, .bag, .mcap and ROS 2 bag in them)")
     p.add_argument("--root", type=Path, help="dataset folder to create (or append to with --resume)")
     p.add_argument("--repo-id", default="sherlearn/imported", help="dataset repo id")
-    p.add_argument("--fps", type=int, default=None,
+    p.add_argument("--fps", type=positive_int, default=None,
                    help="dataset frame rate (default: the CSVs' measured rate, rounded; bags: 100)")
     p.add_argument("--column-map", type=Path, default=None,
                    help="YAML/JSON column map for CSVs that are not SHER robot logs")
@@ -44,6 +46,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give at least one PATH to import")
     if args.root is None:
         raise ConfigError("--root DIR is required (the dataset folder to write)")
+    for path in args.paths:
+        check_input(path, "PATH")
+    for flag, path in (("--column-map", args.column_map), ("--topic-map", args.topic_map)):
+        if path is not None:
+            check_input(path, flag, folder=False)
+    if args.resume:
+        check_input(args.root, "--resume: the dataset folder --root", folder=True)
+    else:
+        check_output_folder(args.root, "--root", hint="--resume to append to it")
     cmap = load_column_map(args.column_map) if args.column_map else None
     tmap = load_topic_map(args.topic_map) if args.topic_map else None
     res = import_paths(args.paths, args.root, fps=args.fps, column_map=cmap, topic_map=tmap,

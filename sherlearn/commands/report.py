@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sherlearn.commands._args import check_input, check_output_folder
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -18,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT",
                    help="eval output folders or dataset folders")
     p.add_argument("--output", type=Path, required=True, help="folder for the report")
+    p.add_argument("--force", action="store_true", help="overwrite what --output already holds")
     p.add_argument("--title", default="sherlearn report", help="report title")
     p.add_argument("--group-by", nargs="+", default=None, metavar="KEY",
                    help="condition keys that define the groups (default: posture mode policy "
@@ -26,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
+    for path in args.inputs:
+        check_input(path, "INPUT", folder=True)
+    check_output_folder(args.output, "--output", force=args.force)
     from sherlearn.report import report_from_paths
 
     files = report_from_paths(args.inputs, args.output, title=args.title,

@@ -6,6 +6,8 @@ import argparse
 import signal
 import sys
 
+from sherlearn.commands._args import positive_duration, seed
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -16,12 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("--master-uri", default=None,
                    help="ROS master (default $ROS_MASTER_URI or http://127.0.0.1:11311)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the first trial (default 0)")
     p.add_argument("--key-file", default=None,
                    help="the command key shared with the client (default $SHERLEARN_ROS_KEY_FILE "
                    "or ~/.config/sherlearn/ros_command.key; made when missing); the stand-in "
                    "obeys only commands signed with it")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=positive_duration, default=None,
                    help="stop after this many seconds (default: run until interrupted)")
     p.set_defaults(func=run)
 

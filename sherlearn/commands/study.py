@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from sherlearn.commands._args import check_output_folder, positive_float, positive_int, seed
+
 CONDITIONS = (("BMAC", "sitting"), ("BMAC", "standing"), ("BMAT", "sitting"),
               ("BMAT", "standing"))
 
@@ -28,15 +30,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("--output", type=Path, default=Path("outputs/study"),
                    help="folder for per-condition metrics and the report (default outputs/study)")
-    p.add_argument("--days", type=int, default=5, help="days per condition (default 5)")
-    p.add_argument("--trials-per-day", type=int, default=10, help="trials per day (default 10)")
+    p.add_argument("--force", action="store_true", help="overwrite what --output already holds")
+    p.add_argument("--days", type=positive_int, default=5, help="days per condition (default 5)")
+    p.add_argument("--trials-per-day", type=positive_int, default=10, help="trials per day (default 10)")
     p.add_argument("--conditions", nargs="+", default=None, metavar="POSTURE_MODE",
                    help="subset, e.g. sitting_BMAT standing_BMAC (default: all four)")
     p.add_argument("--safety", default="paper", choices=["barrier", "paper", "off"],
                    help="safety-layer mode (default paper: the paper's AFC law)")
-    p.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all)")
-    p.add_argument("--time-limit-s", type=float, default=60.0,
+    p.add_argument("--seed", type=seed, default=0, help="study seed (default 0)")
+    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: all)")
+    p.add_argument("--time-limit-s", type=positive_float, default=60.0,
                    help="trial time limit in seconds (default 60)")
     p.set_defaults(func=run)
 
@@ -57,13 +60,11 @@ def _conditions(names: list[str] | None) -> list[tuple[str, str]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    conds = _conditions(args.conditions)
+    check_output_folder(args.output, "--output", force=args.force)
     from sherlearn import evaluate as ev
-    from sherlearn.errors import ConfigError
     from sherlearn.report import report_from_paths
 
-    if args.days < 1 or args.trials_per_day < 1:
-        raise ConfigError("--days and --trials-per-day must be >= 1")
-    conds = _conditions(args.conditions)
     fallback = ev.operator_lookup() is None
     if fallback:
         print("sherlearn study: no operator models in this build (sherlearn.teleop.operators."

@@ -35,10 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="an arm whose device cannot open holds (and says why) instead of failing")
     p.add_argument("--headless", action="store_true",
                    help="no viewer: print the live forces on the terminal")
-    p.add_argument("--trials", type=int, default=1, help="trials to run (default 1)")
-    p.add_argument("--duration", type=float, default=float("inf"),
+    from sherlearn.commands._args import positive_duration, positive_int, seed
+
+    p.add_argument("--trials", type=positive_int, default=1, help="trials to run (default 1)")
+    p.add_argument("--duration", type=positive_duration, default=float("inf"),
                    help="stop each trial after this many simulated seconds")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the first trial (default 0)")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
                    help="safety-layer mode (default barrier)")
     try:

@@ -14,6 +14,15 @@ import os
 from pathlib import Path
 from typing import Any
 
+from sherlearn.commands._args import (
+    check_output_folder,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    seed,
+)
+
 SUPERVISED = ("bc", "act", "diffusion")
 RL = ("sac", "ppo")
 
@@ -33,57 +42,78 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "bc/act/diffusion; optional warm start for sac/ppo)")
     p.add_argument("--policy", required=True, choices=[*SUPERVISED, *RL], help="what to train")
     p.add_argument("--output", type=Path, required=True, help="checkpoint folder")
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--steps", type=positive_int, default=None,
                    help="optimizer steps (bc/act/diffusion; default 5000/3000/3000) or env steps "
                    "(sac/ppo; default 20000)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed (default 0)")
     p.add_argument("--resume", action="store_true",
                    help="continue the training saved in --output up to --steps")
-    p.add_argument("--batch-size", type=int, default=None,
+    p.add_argument("--force", action="store_true",
+                   help="train afresh into an --output that already holds files (overwrites "
+                   "its checkpoint)")
+    p.add_argument("--batch-size", type=positive_int, default=None,
                    help="batch per process (default bc 256, act/diffusion 64, sac 256)")
-    p.add_argument("--lr", type=float, default=None, help="learning rate (per-policy default)")
+    p.add_argument("--lr", type=positive_float, default=None, help="learning rate (per-policy default)")
     p.add_argument("--schedule", default="cosine", choices=["cosine", "constant"],
                    help="learning rate after a 100-step warm-up: cosine decay to 10%% over --steps "
                    "(default; --resume to a new --steps re-shapes what is left) or constant")
-    p.add_argument("--chunk", type=int, default=None,
+    p.add_argument("--chunk", type=positive_int, default=None,
                    help="actions predicted per observation (bc default 1; act default 20; "
                    "diffusion horizon default 16)")
-    p.add_argument("--n-action-steps", type=int, default=None,
+    p.add_argument("--n-action-steps", type=positive_int, default=None,
                    help="actions executed before the policy replans (default: bc 1, act 10, "
                    "diffusion 8)")
-    p.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+    p.add_argument("--temporal-ensemble", type=nonnegative_float, default=None, metavar="COEFF",
                    help="act: query every tick and average the overlapping chunks with weights "
                    "exp(-COEFF i) (ACT's temporal ensembling; the paper uses 0.01)")
-    p.add_argument("--fps", type=int, default=None,
+    p.add_argument("--fps", type=positive_int, default=None,
                    help="train on the dataset subsampled to this rate (default: as recorded)")
     p.add_argument("--images", action="store_true",
                    help="act/diffusion: also use the dataset's camera features (default: state "
                    "only)")
-    p.add_argument("--save-every", type=int, default=0, help="checkpoint every N steps (0: end)")
+    p.add_argument("--save-every", type=nonnegative_int, default=0, help="checkpoint every N steps (0: end)")
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
                    help="sac/ppo: safety-layer mode of the shield (default barrier)")
-    p.add_argument("--episode-s", type=float, default=15.0,
+    p.add_argument("--episode-s", type=positive_float, default=15.0,
                    help="sac/ppo: episode length in simulated seconds (default 15)")
-    p.add_argument("--warm-start-steps", type=int, default=2000,
+    p.add_argument("--warm-start-steps", type=nonnegative_int, default=2000,
                    help="sac/ppo with --dataset: supervised steps on the demonstrations before RL")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="torch CPU threads per process (default 1: on a shared CPU more threads spin)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    import torch
-
+def _check(args: argparse.Namespace) -> None:
+    """Refuse what would fail (or overwrite) once training starts, before anything is built."""
     from sherlearn.errors import ConfigError
 
-    if args.steps is not None and args.steps < 1:
-        raise ConfigError("--steps must be >= 1")
+    if args.resume and args.force:
+        raise ConfigError("--resume continues the checkpoint in --output and --force replaces "
+                          "it: pass one of them")
+    if args.policy in SUPERVISED and args.dataset is None:
+        raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset from "
+                          "`sherlearn record`)")
+    if args.dataset is not None and not args.dataset.is_dir():
+        raise ConfigError(f"--dataset {args.dataset} is not a LeRobot dataset (no such folder)")
+    if args.resume:
+        if not args.output.is_dir():
+            raise ConfigError(f"--resume: {args.output} holds no checkpoint to resume")
+        from sherlearn.policies.checkpoint import check_resumable
+
+        check_resumable(args.output, args.policy)
+    else:
+        check_output_folder(args.output, "--output",
+                            hint="--resume to continue its training or --force to train afresh",
+                            force=args.force)
+
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
+    import torch
+
     torch.set_num_threads(args.threads or 1)
     if args.policy in SUPERVISED:
-        if args.dataset is None:
-            raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset "
-                              f"from `sherlearn record`)")
         from sherlearn.policies.train import train_supervised
 
         res: Any = train_supervised(args)
