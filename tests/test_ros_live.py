@@ -126,7 +126,8 @@ class World:
 
     def spawn(self, argv: list[str], log: str | None = None, **kw: object) -> subprocess.Popen[str]:
         out = open(self.tmp / log, "w") if log else subprocess.PIPE  # noqa: SIM115
-        p = subprocess.Popen(argv, env=self.env, stdout=out, stderr=subprocess.STDOUT if log
+        kw.setdefault("env", self.env)
+        p = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if log
                              else subprocess.PIPE, text=True, cwd=self.tmp, **kw)
         self.procs.append(p)
         return p
@@ -437,3 +438,67 @@ def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: 
     log = (world.tmp / "standin.log").read_text()
     assert "ignoring unsigned commands on /eyerobot2/desiredTipVelocities from /rogue" in log, log
     assert "from /rogue (a claimed name): bad mac" in log, log
+
+
+RELAY_DRIVER = textwrap.dedent("""
+    # Beside the relay (sherlearn.ros.gate): send forged, then signed commands on the signed
+    # topic, advertise a plain publisher too (a rogue), and record what the relay forwards.
+    import json, os, sys, time
+    import numpy as np, rospy
+    from geometry_msgs.msg import TwistStamped, Vector3
+    from sherlearn.ros import auth
+    rospy.init_node("rogue", disable_signals=True)
+    lin = "/eyerobot2/desiredTipVelocities"
+    fwd = []
+    rospy.Subscriber(lin, Vector3, lambda m, c: fwd.append(
+        (time.monotonic(), m.x, m.y, m.z, m._connection_header["callerid"])), callback_args=0)
+    rogue = rospy.Publisher(lin, Vector3, queue_size=1)
+    signed = rospy.Publisher(auth.signed_topic(lin), TwistStamped, queue_size=1, tcp_nodelay=True)
+    deadline = time.monotonic() + 60
+    while signed.get_num_connections() < 1 or not fwd:
+        assert time.monotonic() < deadline, "the relay did not connect"
+        time.sleep(0.05)
+    out = []
+    for mode, tw, seconds in json.loads(sys.argv[1]):
+        key = auth.load_key() if mode == "signed" else os.urandom(32)
+        signer, t0 = auth.Signer(key, auth.signed_topic(lin)), time.monotonic()
+        while time.monotonic() < t0 + seconds:
+            signed.publish(signer.sign(np.array(tw, dtype=float), TwistStamped()))
+            time.sleep(0.01)
+        got = [r for r in fwd if t0 + 0.2 < r[0] < time.monotonic() and r[4] != "/rogue"]
+        out.append({"mode": mode, "n": len(got), "vx_max": max(abs(r[1]) for r in got),
+                    "callers": sorted({r[4] for r in got})})
+    print(json.dumps(out), flush=True)
+""")
+
+
+def test_the_relay_forwards_only_signed_commands_within_the_robots_limits(world: World) -> None:
+    """The relay a lab runs beside a real controller (here the stand-in's topics play the
+    controller's readings): forged commands come out as zero, a signed 50 mm/s command comes
+    out at the speed limit, and a second publisher on the controller's topic is reported."""
+    import json
+
+    from sherlearn.ros.auth import new_key_file
+
+    key = new_key_file(world.tmp / "relay.key")  # not the stand-in's: it must not move
+    relay = world.spawn([sys.executable, "-m", "sherlearn.ros.gate", "--master-uri",
+                         world.core.uri, "--duration", "60", "--key-file", str(key)], "relay.log")
+    phases = [["forged", [12.0, 0, 0, 0, 0, 0], 1.0], ["signed", [50.0, 0, 0, 0, 0, 0], 1.0]]
+    p = world.spawn([sys.executable, "-c", RELAY_DRIVER, json.dumps(phases)],
+                    env={**world.env, "SHERLEARN_ROS_KEY_FILE": str(key)})
+    out, err = p.communicate(timeout=150)
+    assert p.returncode == 0, err
+    forged, signed = json.loads(out.strip().splitlines()[-1])
+    print(f"\nrelay: forged 12 mm/s -> {forged['vx_max']:.2f} mm/s forwarded ({forged['n']} "
+          f"messages); signed 50 mm/s -> {signed['vx_max']:.2f} mm/s")
+    assert forged["n"] > 20 and forged["vx_max"] == 0.0, forged
+    assert signed["callers"] == [n for n in signed["callers"] if n.startswith("/sherlearn_gate")]
+    # slowed until the fastest joint runs at its limit (exactly: test_ros_gate.py); at this pose
+    # a tip speed along {B} x of 12.4 mm/s has a prismatic joint at 12 mm/s
+    assert 10.0 < signed["vx_max"] < 15.0, signed
+    time.sleep(1.5)  # the relay looks at the master's publisher list once a second
+    relay.terminate()
+    relay.wait(timeout=30)
+    log = (world.tmp / "relay.log").read_text()
+    assert "warning: /rogue also publishes on /eyerobot2/desiredTipVelocities" in log, log
+    assert re.search(r"right: \d+ accepted; dropped 0 unsigned, [1-9]\d* bad MAC", log), log

@@ -3,9 +3,15 @@
 - :mod:`sherlearn.ros.config`: topics, message types, units, bounds (no ROS needed);
 - :mod:`sherlearn.ros.backend`: :class:`RosPair`, the ``--robot ros`` RobotBackend, with its
   :mod:`~sherlearn.ros.watchdog`;
+- :mod:`sherlearn.ros.auth`: signed commands (HMAC, shared key): the robot side obeys only the
+  registered client;
+- :mod:`sherlearn.ros.gate`: the robot side's gate (signature, then the robot's own speed and
+  sclera-force limits), shared by the stand-in and a relay beside a real controller
+  (``python -m sherlearn.ros.gate``);
 - :mod:`sherlearn.ros.standin`: the MuJoCo pair as a ROS node (``sherlearn standin``);
 - :mod:`sherlearn.ros.env`: :class:`BackendEnv`, episodes on any backend for record / eval;
-- :mod:`sherlearn.ros.node`: rospy import, master checks, a ``roscore`` launcher.
+- :mod:`sherlearn.ros.node`: rospy import, master checks, the address a node binds (loopback
+  unless named), a ``roscore`` launcher.
 
 rospy is imported only when a node starts: ``import sherlearn.ros`` works without ROS.
 Set-up: ``bash scripts/ros_setup.sh`` (Debian's ros-core + python3-rospy, and a .pth).

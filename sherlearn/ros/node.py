@@ -1,6 +1,12 @@
 """The ROS 1 process plumbing: importing rospy, reaching the master, one node per process, and a
 ``roscore`` launcher for tests, benchmarks and the stand-in.
 
+Addresses: a node binds one address, never every interface (:func:`node_address`): loopback
+when the master is, the interface that routes to the master when it is elsewhere, or what
+``ROS_IP`` / ``ROS_HOSTNAME`` name. Routing to the master rather than refusing: the master's
+address already names the robots' network, and a hand-set ROS_IP alone would still leave rospy
+listening on all interfaces.
+
 rospy comes from Debian's packages through a ``.pth`` file (scripts/ros_setup.sh); nothing here
 imports it at module import time, so ``import sherlearn`` never needs ROS.
 """
