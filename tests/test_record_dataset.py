@@ -134,21 +134,27 @@ def test_bad_frame_is_a_dataset_error(tmp_path: Path) -> None:
     w.finalize()
 
 
-def test_interrupted_save_is_refused_then_rolled_back(tmp_path: Path) -> None:
-    """A kill inside lerobot's save (info.json rewritten, parquet not closed) is recovered."""
+def test_unstaged_interrupted_save_is_damage_that_repair_rolls_back(tmp_path: Path) -> None:
+    """lerobot writing straight into the dataset (as sherlearn did before its saves were
+    atomic: info.json rewritten, the parquet files not committed) is damage: refused, with
+    `sherlearn repair`; repair restores the commit, then resume goes on."""
+    from sherlearn.record.repair import repair
+
     root = tmp_path / "ds"
     write(root, [10, 10])
     w = EpisodeWriter.resume(root, REPO)
     for fr in frames(10, seed=9):
         w.add_frame(fr, "t")
-    w._open().save_episode()  # lerobot writes; our commit never happens (as if killed here)
-    w._ds.writer.close_writer()  # release the file handle; the commit still lacks it
-    with pytest.raises(DatasetError, match="interrupted while saving episode 2"):
+    w._open().save_episode()  # lerobot's own writes, no staging, no commit (as if killed here)
+    w._ds.writer.close_writer()  # release the file handle
+    with pytest.raises(DatasetError, match="info.json is not the one last saved"):
         check_dataset(root)
-    with pytest.raises(DatasetError, match="record --resume"):
+    with pytest.raises(DatasetError, match="sherlearn repair --root"):
         load_dataset(root)
-    done = recover(root)
-    assert any("info.json" in d for d in done)
+    with pytest.raises(DatasetError, match="sherlearn repair --root"):
+        recover(root)
+    res = repair(root)
+    assert res.episodes == 2 and res.dropped == (2,)
     assert load_dataset(root).num_episodes == 2
     write(root, [5], resume=True)
     ds = load_dataset(root)
@@ -176,7 +182,7 @@ def test_missing_and_corrupt_datasets_are_clear_errors(three: Path, tmp_path: Pa
     data = sorted((trunc / "data").rglob("*.parquet"))[-1]
     data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
     (trunc / "meta/sherlearn.json").unlink()  # a foreign dataset: no commit to compare with
-    with pytest.raises(DatasetError, match="corrupt or truncated"):
+    with pytest.raises(DatasetError, match="truncated or corrupt"):
         load_dataset(trunc)
 
     side = tmp_path / "bad_sidecar"

@@ -120,7 +120,7 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.Capture
     err = capsys.readouterr().err.strip()
     assert rc == 2 and err.count("\n") == 0 and "--fps 30" in err
     rc = cli.main(["record", "--root", str(tmp_path / "x"), "--operator", "nobody", "--no-log"])
-    assert rc == 2 and "unknown operator" in capsys.readouterr().err
+    assert rc == 2 and "unknown --operator 'nobody'" in capsys.readouterr().err
 
 
 class Scripted(Controls):

@@ -9,15 +9,21 @@ The dataset on disk is always a plain LeRobot v3.0 dataset that
 
 - ``conditions``: each saved episode's condition (mode, posture, operator, seed, safety mode,
   ...), keyed by episode index; :func:`read_conditions` returns them.
-- ``commit``: the last state in which the dataset was complete and consistent (the data,
-  episode-metadata and video files that existed then, and the bytes of ``info.json``,
-  ``stats.json`` and ``tasks.parquet``).
+- ``commit``: the state the last save made (its data, episode-metadata and video files with
+  their sizes, and the bytes of ``info.json``, ``stats.json`` and ``tasks.parquet``), and
+  ``previous``, the one before it.
 
-Crash safety. lerobot keeps a ``ParquetWriter`` open across episodes and writes the parquet
-footers only in ``finalize()``; ``info.json`` is rewritten at every ``save_episode``. A process
-killed between the two leaves a dataset that does not load. So, by default
-(``checkpoint_every=1``), :meth:`EpisodeWriter.save_episode` closes lerobot's parquet files after
-every saved episode and records a commit. How the files are closed:
+Crash safety: every save is atomic (:mod:`sherlearn.record.staging`). lerobot's own writer
+runs, but every file it writes under the dataset goes to ``<root>/.sherlearn-stage/``; then
+the staged files are fsync'ed, the sidecar names the new state, and they are renamed in with
+``os.replace``, ``info.json`` last (the commit point). A kill at any moment, inside lerobot's
+save or inside the renames, leaves a dataset that plain ``LeRobotDataset`` loads with every
+committed episode; before the commit point the new episode's files may be present, and are not
+counted. :meth:`EpisodeWriter.resume` completes such a save; it refuses a damaged dataset
+(a truncated or missing file, an info.json that is not the one saved) in one line that names
+``sherlearn repair`` (:mod:`sherlearn.record.repair`), and writes nothing then.
+
+How the episode files are closed, by default (``checkpoint_every=1``) after every saved episode:
 
 - state-only datasets: one data file and one episode-metadata file per episode (the dataset's
   ``data_files_size_in_mb`` is set to :data:`ONE_FILE_PER_EPISODE_MB`, so lerobot's own
@@ -26,13 +32,10 @@ every saved episode and records a commit. How the files are closed:
   and the same ``LeRobotDataset`` goes on with the next episode, in a new file. No reopen.
 - datasets with images or video (or a lerobot without those two methods): the dataset is
   finalized and the next episode reopens it with ``LeRobotDataset.resume`` (~0.5 s of metadata
-  loading, which ``prefetch`` moves to a background thread).
+  loading, which ``prefetch`` moves to a background thread). lerobot appends a video episode
+  to the last mp4 file; staged, that is a new copy renamed over the old one.
 
-A SIGKILL while an episode is being recorded (nothing of it is on disk yet, apart from staged
-images) leaves every saved episode loadable as is. A SIGKILL inside the
-short save window leaves files the commit does not list: :func:`recover` (which
-:meth:`EpisodeWriter.resume` runs first) rolls them back to the commit, and :func:`load_dataset`
-refuses such a dataset with a message that says so. Ctrl-C is deferred while an episode is saved.
+Ctrl-C is deferred while an episode is saved.
 
 State-only saves. lerobot 0.6.1's ``save_episode`` spends most of its time in two per-row Python
 loops that a dataset without images does not need: ``embed_images`` (a ``datasets.map`` that
@@ -48,13 +51,11 @@ Heavy imports (lerobot, torch, datasets) happen inside the functions that need t
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import functools
 import json
 import logging
 import os
-import shutil
 import signal
 import threading
 from collections.abc import Iterator, Mapping
@@ -66,6 +67,19 @@ from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
 from sherlearn.features import lerobot_features
+from sherlearn.record.staging import (
+    INFO,
+    SNAPSHOT_FILES,
+    DatasetState,
+    Stage,
+    atomic_write_bytes,
+    b64,
+    commit_files,
+    file_sizes,
+    inspect,
+    settle,
+    test_hook,
+)
 
 if TYPE_CHECKING:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -75,8 +89,6 @@ SIDECAR_FORMAT = 1
 DEFAULT_REPO_ID = "sherlearn/demos"
 DEFAULT_ROBOT_TYPE = "sher_pair"
 MICROSCOPE_KEY = "observation.images.microscope"
-_SNAPSHOT_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
-_TRACKED_DIRS = ("data", "meta/episodes", "videos")
 _LEROBOT_DEFAULT_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 #: ``data_files_size_in_mb`` of state-only datasets: below any file's size, so lerobot's rotation
 #: rule (``size + expected >= limit``) puts every episode in files of its own.
@@ -151,30 +163,7 @@ def _read_sidecar(root: Path) -> dict[str, Any] | None:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _tracked_files(root: Path) -> list[str]:
-    out = []
-    for d in _TRACKED_DIRS:
-        base = root / d
-        if base.is_dir():
-            out += [p.relative_to(root).as_posix() for p in base.rglob("*") if p.is_file()]
-    return sorted(out)
-
-
-def _snapshot(root: Path) -> dict[str, str]:
-    snap = {}
-    for rel in _SNAPSHOT_FILES:
-        p = root / rel
-        if p.exists():
-            snap[rel] = base64.b64encode(p.read_bytes()).decode("ascii")
-    return snap
+    atomic_write_bytes(path, text.encode())
 
 
 def _info(root: Path) -> dict[str, Any]:
@@ -190,121 +179,75 @@ def _info(root: Path) -> dict[str, Any]:
     return info
 
 
-def _uncommitted(root: Path, side: Mapping[str, Any]) -> list[str]:
-    """What differs from the last commit (empty: the dataset is as committed)."""
-    commit = side["commit"]
-    now = set(_tracked_files(root))
-    listed = set(commit["files"])
-    diff = [f"new file {f}" for f in sorted(now - listed)]
-    diff += [f"missing file {f}" for f in sorted(listed - now)]
-    snap = _snapshot(root)
-    for rel in _SNAPSHOT_FILES:
-        if snap.get(rel) != commit["snapshot"].get(rel):
-            diff.append(f"changed {rel}")
-    return diff
+def _repair_hint(root: Path) -> str:
+    return f"`sherlearn repair --root {root}` restores the last good state"
+
+
+def _damage_message(root: Path, state: DatasetState) -> str:
+    more = f" (and {len(state.damage) - 1} more)" if len(state.damage) > 1 else ""
+    return f"{state.damage[0]}{more}; {_repair_hint(root)}"
+
+
+def _state(root: Path) -> tuple[dict[str, Any] | None, DatasetState]:
+    """The sidecar and :func:`~sherlearn.record.staging.inspect` of ``root``; a folder that is
+    no dataset at all raises as :func:`_info` does."""
+    try:
+        side = _read_sidecar(root)
+    except DatasetError as err:
+        raise DatasetError(f"{err}; {_repair_hint(root)}") from None
+    if side is None or not side.get("commit"):
+        _info(root)
+    return side, inspect(root, side)
 
 
 def recover(root: str | Path) -> list[str]:
-    """Roll a dataset interrupted while saving back to its last commit.
-
-    Deletes the data, episode-metadata and video files that the commit does not list, restores
-    ``info.json``, ``stats.json`` and ``tasks.parquet``, removes lerobot's staged images and
-    temporary folders, and drops conditions of uncommitted episodes.
+    """Complete a save that a kill interrupted before its commit point (every save is atomic:
+    its files are staged, then renamed in with info.json last), and remove staged leftovers.
 
     Returns:
-        What was rolled back, one line each (empty when nothing was).
+        What was done, one line each (empty when nothing was).
+
+    Raises:
+        DatasetError: the dataset is damaged (a truncated or missing file, an info.json that
+            is not the one saved); the message names ``sherlearn repair``.
     """
     root = Path(root)
-    side = _read_sidecar(root)
-    if side is None:
-        return []
-    done = []
-    commit = side["commit"]
-    diff = _uncommitted(root, side)
-    if any(d.startswith("missing file") for d in diff):
-        raise DatasetError(f"{root}: files of committed episodes are missing "
-                           f"({'; '.join(d for d in diff if d.startswith('missing'))}); "
-                           "the dataset cannot be repaired")
-    listed = set(commit["files"])
-    for rel in _tracked_files(root):
-        if rel not in listed:
-            (root / rel).unlink()
-            done.append(f"removed {rel}")
-    for rel in _SNAPSHOT_FILES:
-        want = commit["snapshot"].get(rel)
-        p = root / rel
-        if want is None:
-            if p.exists():
-                p.unlink()
-                done.append(f"removed {rel}")
-        elif not p.exists() or base64.b64encode(p.read_bytes()).decode("ascii") != want:
-            p.write_bytes(base64.b64decode(want))
-            done.append(f"restored {rel}")
-    for d in (root / "images",):
-        if d.exists():
-            shutil.rmtree(d)
-            done.append("removed staged images/")
-    for d in root.glob("tmp*"):
-        if d.is_dir():
-            shutil.rmtree(d)
-            done.append(f"removed {d.name}/")
-    for sub_dir in _TRACKED_DIRS:  # empty chunk folders left by removed files
-        base = root / sub_dir
-        if base.is_dir():
-            for sub in sorted(base.rglob("*"), reverse=True):
-                if sub.is_dir() and not any(sub.iterdir()):
-                    sub.rmdir()
-    n = int(commit["total_episodes"])
-    conds = side.get("conditions", {})
-    stale = [k for k in conds if int(k) >= n]
-    if stale:
-        for k in stale:
-            del conds[k]
-        _atomic_write(_sidecar_path(root), json.dumps(side, indent=1))
-    return done
+    side, state = _state(root)
+    if state.damage:
+        raise DatasetError(f"{root}: {_damage_message(root, state)}")
+    return settle(root, side, state)
 
 
 def read_conditions(root: str | Path) -> dict[int, dict[str, Any]]:
     """Each saved episode's condition, by episode index (``{}`` for a non-sherlearn dataset)."""
     root = Path(root)
-    _info(root)
+    info = _info(root)
     side = _read_sidecar(root)
-    if side is None:
+    if side is None or not side.get("commit"):
         return {}
-    n = int(side["commit"]["total_episodes"])
+    # a save killed before its commit point: its condition is written, its episode not counted
+    n = min(int(side["commit"]["total_episodes"]), int(info.get("total_episodes", 0)))
     return {int(k): v for k, v in side.get("conditions", {}).items() if int(k) < n}
 
 
 def check_dataset(root: str | Path) -> dict[str, Any]:
     """Check that ``root`` holds a complete LeRobot dataset; return its ``info.json``.
 
-    Raises:
-        DatasetError: missing, corrupt, truncated, or interrupted while saving.
-    """
-    import pyarrow.parquet as pq
+    A save killed before its commit point is no damage: the dataset holds the episodes
+    committed before it (plain lerobot loads them; :meth:`EpisodeWriter.resume` completes it).
 
+    Raises:
+        DatasetError: missing, corrupt, truncated, or files that disagree with info.json.
+    """
     root = Path(root)
     if not root.exists():
         raise DatasetError(f"no dataset at {root}: the folder does not exist")
+    _, state = _state(root)
+    if state.damage:
+        raise DatasetError(f"{root} is damaged: {_damage_message(root, state)}")
     info = _info(root)
-    side = _read_sidecar(root)
-    if side is not None and (diff := _uncommitted(root, side)):
-        n = side["commit"]["total_episodes"]
-        raise DatasetError(
-            f"{root} was interrupted while saving episode {n} ({diff[0]}); roll it back with "
-            f"`sherlearn record --resume --root {root}` or sherlearn.record.recover()")
     if int(info.get("total_episodes", 0)) == 0:
         raise DatasetError(f"{root} holds no episodes")
-    rows = 0
-    for rel in _tracked_files(root):
-        if rel.endswith(".parquet") and rel.startswith("data/"):
-            try:
-                rows += pq.read_metadata(root / rel).num_rows
-            except Exception as err:  # noqa: BLE001 - pyarrow raises several types
-                raise DatasetError(f"{root / rel} is corrupt or truncated: {err}") from None
-    if rows != int(info["total_frames"]):
-        raise DatasetError(f"{root}: data files hold {rows} frames, info.json says "
-                           f"{info['total_frames']} (truncated or foreign files)")
     return info
 
 
@@ -314,11 +257,15 @@ def load_dataset(root: str | Path, repo_id: str | None = None, **kwargs: Any) ->
     Args:
         repo_id: label only (the data come from ``root``); default: the one recorded.
         kwargs: passed on to ``LeRobotDataset`` (``delta_timestamps``, ``episodes``, ...).
+            After a save killed before its commit point, ``episodes`` defaults to the
+            committed ones (the uncommitted episode's files are present and not counted).
     """
     root = Path(root)
     check_dataset(root)
+    side, state = _state(root)
+    if state.interrupted:
+        kwargs.setdefault("episodes", list(range(state.episodes)))
     if repo_id is None:
-        side = _read_sidecar(root)
         repo_id = (side or {}).get("repo_id", DEFAULT_REPO_ID)
     _quiet_lerobot()
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -508,6 +455,8 @@ class EpisodeWriter:
         self._prefetch_enabled = prefetch
         self._held: list[dict[str, Any]] = []  # frames added while the dataset reopens
         self._all_features = dict(feats)
+        self._stage = Stage(root)
+        self._broken = False  # a save failed half-way: lerobot's state is not the disk's
 
     # -------------------------------------------------------------- constructors
     @classmethod
@@ -526,6 +475,7 @@ class EpisodeWriter:
         if fps < 1:
             raise DatasetError(f"fps must be a positive integer, got {fps}")
         _quiet_lerobot()
+        _require_stage_hooks()
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         feats = features if features is not None else dataset_features(use_video, video_size)
@@ -553,6 +503,9 @@ class EpisodeWriter:
         root = Path(root)
         if not root.exists():
             raise DatasetError(f"cannot resume: no dataset at {root}")
+        side, state = _state(root)  # nothing is written before every check has passed
+        if state.damage:
+            raise DatasetError(f"cannot resume {root}: {_damage_message(root, state)}")
         info = _info(root)
         want = features if features is not None else dataset_features()
         problems = []
@@ -565,26 +518,29 @@ class EpisodeWriter:
             problems.append("features: " + "; ".join(diff))
         if problems:
             raise DatasetError(f"cannot resume {root}: " + "; ".join(problems))
-        recovered = recover(root)
+        _quiet_lerobot()
+        _require_stage_hooks()
+        recovered = settle(root, side, state)
         side = _read_sidecar(root)
-        if side is None:  # a plain LeRobot dataset: adopt it
+        if side is None or not side.get("commit"):  # a plain LeRobot dataset: adopt it
             side = {"format": SIDECAR_FORMAT, "repo_id": repo_id, "conditions": {},
                     "commit": {}}
-        _quiet_lerobot()
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         try:
             ds = LeRobotDataset.resume(repo_id, root=root)
         except Exception as err:  # noqa: BLE001
             raise DatasetError(f"cannot resume {root}: {type(err).__name__}: {err}") from None
-        # e.g. a plain LeRobot dataset, with lerobot's default file size
-        rotate = _state_only(ds.meta.features) and not _one_file_per_episode(ds)
-        if rotate:  # new episodes in files of their own (the old files are left as they are)
-            ds.meta.update_chunk_settings(data_files_size_in_mb=ONE_FILE_PER_EPISODE_MB)
         writer = cls(root, repo_id, ds, side, checkpoint_every, fast_save, prefetch)
         writer.recovered = recovered
-        if not side["commit"] or rotate:
+        if not side["commit"]:
             writer._commit()
+        # e.g. a plain LeRobot dataset, with lerobot's default file size
+        if _state_only(ds.meta.features) and not _one_file_per_episode(ds):
+            # new episodes in files of their own (the old files are left as they are)
+            with writer._stage.patched():
+                ds.meta.update_chunk_settings(data_files_size_in_mb=ONE_FILE_PER_EPISODE_MB)
+            writer._publish()
         return writer
 
     # -------------------------------------------------------------- per episode
@@ -600,6 +556,9 @@ class EpisodeWriter:
     def _open(self) -> LeRobotDataset:
         if self._finalized:
             raise DatasetError("this EpisodeWriter was finalized; resume to write more")
+        if self._broken:
+            raise DatasetError("an earlier save failed; this EpisodeWriter writes no more "
+                               "(the dataset on disk holds the episodes committed before it)")
         if self._ds is None:
             self._ds = self._reopened()
         if self._held:
@@ -677,9 +636,14 @@ class EpisodeWriter:
         ds = self._open()
         index = self.num_episodes
         cond = json.loads(json.dumps(dict(condition), default=_json_default))
+        test_hook(f"save episode {index}")
         with _defer_sigint():
-            with _fast_state_save(self._fast):
-                ds.save_episode()
+            try:
+                with self._stage.patched(), _fast_state_save(self._fast):
+                    ds.save_episode()
+            except BaseException:
+                self._fail()
+                raise
             self._frames = 0
             self._pending[index] = cond
             if len(self._pending) >= self._checkpoint_every:
@@ -709,26 +673,61 @@ class EpisodeWriter:
 
     # -------------------------------------------------------------- commit
     def _checkpoint(self, reopen: bool = True) -> None:
-        if self._ds is not None:
-            if reopen and self._close_only:
-                _close_in_place(self._ds)
-            else:
-                self._ds.finalize()
-                self._ds = None
-        if self._pending:
-            self._side["conditions"].update({str(k): v for k, v in self._pending.items()})
-            self._pending = {}
-            self._commit()
+        if self._broken:
+            return
+        try:
+            if self._ds is not None:
+                with self._stage.patched():
+                    if reopen and self._close_only:
+                        _close_in_place(self._ds)
+                    else:
+                        self._ds.finalize()
+                        self._ds = None
+            if self._pending or self._stage.staged:
+                self._side["conditions"].update({str(k): v for k, v in self._pending.items()})
+                self._pending = {}
+                self._publish()
+        except BaseException:
+            self._fail()
+            raise
         if reopen and self._prefetch_enabled and self._ds is None:
             self._prefetch()
 
+    def _fail(self) -> None:
+        """A save failed half-way: drop what it staged (the committed dataset is untouched),
+        or, once its publish has begun, leave it for :func:`settle` to complete."""
+        self._broken = True
+        self._pending = {}
+        self._stage.discard()
+
+    def _publish(self) -> None:
+        """Commit what is staged (see :mod:`sherlearn.record.staging`): the sidecar names the
+        new state and keeps the last one, then the files are renamed in, info.json last."""
+        old = self._side["commit"]
+        staged_info = self._stage.staged.get(INFO)
+        info = json.loads(staged_info.read_bytes()) if staged_info else _info(self.root)
+        new = {"total_episodes": int(info["total_episodes"]),
+               "total_frames": int(info["total_frames"]),
+               "files": {**commit_files(old), **self._stage.sizes()},
+               "snapshot": self._stage.snapshot(old["snapshot"])}
+
+        def write_sidecar() -> None:
+            self._side["previous"] = old
+            self._side["commit"] = new
+            _atomic_write(_sidecar_path(self.root), json.dumps(self._side, indent=1))
+
+        self._stage.publish(write_sidecar)
+
     def _commit(self) -> None:
+        """Commit the dataset as it is on disk (a new or adopted dataset)."""
         info = _info(self.root)
+        self._side.pop("previous", None)
         self._side["commit"] = {
             "total_episodes": int(info["total_episodes"]),
             "total_frames": int(info["total_frames"]),
-            "files": _tracked_files(self.root),
-            "snapshot": _snapshot(self.root),
+            "files": file_sizes(self.root),
+            "snapshot": {rel: b64((self.root / rel).read_bytes()) for rel in SNAPSHOT_FILES
+                         if (self.root / rel).exists()},
         }
         _atomic_write(_sidecar_path(self.root), json.dumps(self._side, indent=1))
 
@@ -737,6 +736,15 @@ class EpisodeWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.finalize()
+
+
+def _require_stage_hooks() -> None:
+    if missing := Stage.missing_hooks():
+        import lerobot
+
+        raise DatasetError(f"atomic saves need lerobot 0.6.1's writer; lerobot "
+                           f"{getattr(lerobot, '__version__', '?')} lacks "
+                           f"{', '.join(missing)}: pip install 'lerobot==0.6.1'")
 
 
 def _json_default(obj: Any) -> Any:
