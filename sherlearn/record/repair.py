@@ -1,0 +1,318 @@
+"""``sherlearn repair``: a damaged dataset back to its last good state, everything removed kept.
+
+    inspect (sherlearn.record.staging) -> no damage: complete an interrupted save, done
+    intact files: present, the size the sidecar recorded, a readable parquet footer
+    keep episodes 0..m-1: the longest run whose metadata row and data (and video) files are
+        intact and contiguous (dataset_from_index of each = dataset_to_index of the one before)
+    move everything else (later episodes' files, damaged files, staged files) to
+        <root>.repair-<UTC time>/ (same relative paths), with the old info/stats/tasks/sidecar
+    info.json, stats.json, tasks.parquet for m episodes: the sidecar's last commit, byte for
+        byte, where it is the state kept; else info.json with m episodes and stats aggregated
+        from the kept episodes' own stats (lerobot's aggregate_stats); the sidecar recommitted
+
+Nothing is deleted: the backup folder holds every file moved or replaced.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from sherlearn.errors import DatasetError
+from sherlearn.record.staging import (
+    INFO,
+    SNAPSHOT_FILES,
+    STAGE,
+    atomic_write_bytes,
+    b64,
+    commit_files,
+    file_sizes,
+    inspect,
+    parquet_rows,
+    settle,
+)
+
+SIDECAR = "meta/sherlearn.json"
+
+
+@dataclass(frozen=True)
+class RepairResult:
+    """What :func:`repair` did (or, with ``dry_run``, would do).
+
+    Attributes:
+        episodes, frames: what the dataset holds afterwards.
+        dropped: episode indices dropped (their files are in the backup).
+        lines: what was done, one line each.
+        backup: the folder holding every file moved or replaced (None: nothing was).
+    """
+
+    episodes: int
+    frames: int
+    dropped: tuple[int, ...]
+    lines: tuple[str, ...]
+    backup: Path | None
+
+
+def _sidecar(root: Path) -> tuple[dict[str, Any] | None, str | None]:
+    path = root / SIDECAR
+    if not path.exists():
+        return None, None
+    try:
+        side = json.loads(path.read_text())
+        if not isinstance(side, dict):
+            raise ValueError("not an object")
+    except ValueError as err:
+        return None, f"{SIDECAR} is corrupt ({err}): episode conditions are only in the backup"
+    return side, None
+
+
+def _recorded_sizes(side: dict[str, Any] | None) -> dict[str, int | None]:
+    sizes: dict[str, int | None] = {}
+    for key in ("previous", "commit"):  # the latest commit's sizes win
+        if side and side.get(key):
+            sizes.update(commit_files(side[key]))
+    return sizes
+
+
+def _intact(root: Path, rel: str, sizes: dict[str, int | None]) -> bool:
+    p = root / rel
+    if not p.is_file():
+        return False
+    size = sizes.get(rel)
+    if size is not None and p.stat().st_size != size:
+        return False
+    return not rel.endswith(".parquet") or parquet_rows(p) is not None
+
+
+def _episode_rows(root: Path, intact: set[str]) -> tuple[dict[int, dict[str, Any]],
+                                                         dict[str, list[int]]]:
+    """Episode metadata rows of the intact episode-metadata files, by episode index; and which
+    episodes each file holds."""
+    import pyarrow.parquet as pq
+
+    rows: dict[int, dict[str, Any]] = {}
+    holds: dict[str, list[int]] = {}
+    for rel in sorted(r for r in intact if r.startswith("meta/episodes/")):
+        table = pq.read_table(root / rel)
+        holds[rel] = [int(e) for e in table.column("episode_index").to_pylist()]
+        for row in table.to_pylist():
+            rows.setdefault(int(row["episode_index"]), {**row, "_file": rel})
+    return rows, holds
+
+
+def _kept_run(root: Path, info: dict[str, Any], rows: dict[int, dict[str, Any]],
+              intact: set[str]) -> tuple[int, int, str]:
+    """(m, frames, why episode m is not kept)."""
+    data_path = info["data_path"]
+    video_keys = [k for k, ft in info["features"].items() if ft["dtype"] == "video"]
+    frames = 0
+    m = 0
+    while True:
+        row = rows.get(m)
+        if row is None:
+            return m, frames, "its metadata row is missing or damaged"
+        rel = data_path.format(chunk_index=row["data/chunk_index"],
+                               file_index=row["data/file_index"])
+        if rel not in intact:
+            return m, frames, f"{rel} is missing, truncated or corrupt"
+        if int(row["dataset_from_index"]) != frames:
+            return m, frames, (f"it starts at frame {row['dataset_from_index']}, not "
+                               f"{frames}")
+        for key in video_keys:
+            vrel = info["video_path"].format(video_key=key,
+                                             chunk_index=row[f"videos/{key}/chunk_index"],
+                                             file_index=row[f"videos/{key}/file_index"])
+            if vrel not in intact:
+                return m, frames, f"{vrel} is missing or truncated"
+        frames = int(row["dataset_to_index"])
+        m += 1
+
+
+def _stats_of(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Dataset stats from the episodes' own (lerobot's ``aggregate_stats``)."""
+    import numpy as np
+    from lerobot.datasets.compute_stats import aggregate_stats
+
+    per_episode = []
+    for row in rows:
+        stats: dict[str, dict[str, Any]] = {}
+        for key, value in row.items():
+            if key.startswith("stats/") and value is not None:
+                feat, stat = key[len("stats/"):].rsplit("/", 1)
+                stats.setdefault(feat, {})[stat] = np.asarray(value)
+        per_episode.append(stats)
+    return dict(aggregate_stats(per_episode))
+
+
+def _filter_parquet(path: Path, column: str, limit: int) -> int:
+    """Rewrite ``path`` (temporary file + ``os.replace``) with only the rows where
+    ``column < limit``; returns the rows kept."""
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    kept = table.filter(pc.less(table.column(column), limit))
+    tmp = path.with_name(f".{path.name}.repair")
+    pq.write_table(kept, tmp, compression="snappy")
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return int(kept.num_rows)
+
+
+def _plan_info(root: Path, side: dict[str, Any] | None) -> dict[str, Any]:
+    """The info.json to start from: the current one if it reads, else the last commit's."""
+    try:
+        info = json.loads((root / INFO).read_text())
+        if isinstance(info, dict) and "features" in info and "data_path" in info:
+            return info
+    except (OSError, ValueError):
+        pass
+    for key in ("commit", "previous"):
+        snap = ((side or {}).get(key) or {}).get("snapshot", {})
+        if INFO in snap:
+            return dict(json.loads(base64.b64decode(snap[INFO])))
+    raise DatasetError(f"{root}: meta/info.json is unreadable and no commit holds a copy; "
+                       "this is not a dataset sherlearn can repair")
+
+
+def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
+    """Restore the last good state of the dataset at ``root`` (see the module docstring).
+
+    Args:
+        dry_run: say what would be done; change nothing.
+
+    Raises:
+        DatasetError: ``root`` is not a dataset (no info.json, no commit holding one).
+    """
+    root = Path(root)
+    if not (root / "meta").is_dir():
+        raise DatasetError(f"no dataset at {root} (no meta/ folder)")
+    side, side_problem = _sidecar(root)
+    state = inspect(root, side)
+    if not state.damage and not side_problem:
+        lines = [] if dry_run else settle(root, side, state)
+        if dry_run and (state.interrupted or (root / STAGE).exists()):
+            lines = ["would complete an interrupted save"]
+        n = int((side or {}).get("commit", {}).get("total_episodes", state.episodes)) \
+            if state.interrupted else state.episodes
+        return RepairResult(n, state.frames, (), ("nothing is damaged", *lines), None)
+
+    info = _plan_info(root, side)
+    sizes = _recorded_sizes(side)
+    on_disk = file_sizes(root)
+    intact = {rel for rel in on_disk if _intact(root, rel, sizes)}
+    rows, holds = _episode_rows(root, intact)
+    m, frames, why = _kept_run(root, info, rows, intact)
+    before = max([int(info.get("total_episodes", 0)), *[e + 1 for e in rows]], default=0)
+    dropped = tuple(range(m, before))
+    kept_rows = [rows[e] for e in range(m)]
+    lines = list(state.damage) if not side_problem else [side_problem, *state.damage]
+    lines.append(f"keeping episodes 0..{m - 1} ({frames} frames)" if m else
+                 "keeping no episode")
+    if dropped:
+        lines.append(f"dropping episode(s) {dropped[0]}..{dropped[-1]}: episode {m}: {why}")
+
+    # files: keep, rewrite (holding kept and dropped rows), or move to the backup
+    keep_data = {info["data_path"].format(chunk_index=r["data/chunk_index"],
+                                          file_index=r["data/file_index"]) for r in kept_rows}
+    keep_video = {info["video_path"].format(video_key=k, chunk_index=r[f"videos/{k}/chunk_index"],
+                                            file_index=r[f"videos/{k}/file_index"])
+                  for r in kept_rows for k, ft in info["features"].items()
+                  if ft["dtype"] == "video"}
+    keep_meta = {r["_file"] for r in kept_rows}
+    rewrite = [rel for rel in sorted(keep_meta) if max(holds[rel]) >= m]
+    rewrite += [rel for rel in sorted(keep_data)
+                if (parquet_rows(root / rel) or 0) > _rows_below(root / rel, frames)]
+    move = [rel for rel in on_disk if rel not in keep_data | keep_meta | keep_video]
+    for rel in move:
+        lines.append(f"moving {rel} to the backup")
+    for rel in rewrite:
+        lines.append(f"rewriting {rel} without the rows of dropped episodes (original in the "
+                     "backup)")
+
+    # the small files: the last commit's bytes where it is the state kept, else rebuilt
+    commit = (side or {}).get("commit") or {}
+    same = (m == int(commit.get("total_episodes", -1))
+            and all(rel in intact for rel in commit_files(commit)))
+    new_small: dict[str, bytes] = {}
+    if same:
+        new_small = {rel: base64.b64decode(v) for rel, v in commit["snapshot"].items()}
+    else:
+        from lerobot.datasets.utils import serialize_dict
+
+        info = {**info, "total_episodes": m, "total_frames": frames,
+                "splits": {"train": f"0:{m}"}}
+        new_small[INFO] = json.dumps(info, indent=4, ensure_ascii=False).encode()
+        if kept_rows:
+            stats = serialize_dict(_stats_of(kept_rows))
+            new_small["meta/stats.json"] = json.dumps(stats, indent=4,
+                                                      ensure_ascii=False).encode()
+        tasks = root / "meta/tasks.parquet"
+        if parquet_rows(tasks) is None and "meta/tasks.parquet" in commit.get("snapshot", {}):
+            new_small["meta/tasks.parquet"] = base64.b64decode(
+                commit["snapshot"]["meta/tasks.parquet"])
+    for rel, data in new_small.items():
+        p = root / rel
+        if not p.exists() or p.read_bytes() != data:
+            lines.append(f"writing {rel} ({m} episodes)")
+    if dry_run:
+        return RepairResult(m, frames, dropped, tuple(lines), None)
+
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    backup = root.parent / f"{root.name}.repair-{stamp}"
+    backup.mkdir()
+    if side_problem:  # unreadable: it goes, whole, to the backup
+        (backup / SIDECAR).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(root / SIDECAR, backup / SIDECAR)
+    for rel in (*SNAPSHOT_FILES, SIDECAR, *rewrite):
+        if (root / rel).exists():
+            (backup / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(root / rel, backup / rel)
+    if (root / STAGE).exists():
+        os.replace(root / STAGE, backup / STAGE)
+    for rel in move:
+        (backup / rel).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(root / rel, backup / rel)
+    for rel in rewrite:
+        if rel.startswith("meta/episodes/"):
+            _filter_parquet(root / rel, "episode_index", m)
+        else:
+            _filter_parquet(root / rel, "index", frames)
+    for rel in ("meta/tasks.parquet", "meta/stats.json", INFO):  # info.json last
+        if rel in new_small:
+            atomic_write_bytes(root / rel, new_small[rel])
+    for d in ("data", "meta/episodes", "videos"):  # folders the moves left empty
+        if (root / d).is_dir():
+            for sub in sorted((root / d).rglob("*"), reverse=True):
+                if sub.is_dir() and not any(sub.iterdir()):
+                    sub.rmdir()
+    if side is not None:
+        side["conditions"] = {k: v for k, v in side.get("conditions", {}).items()
+                              if int(k) < m}
+        side.pop("previous", None)
+        side["commit"] = {
+            "total_episodes": m, "total_frames": frames, "files": file_sizes(root),
+            "snapshot": {rel: b64((root / rel).read_bytes()) for rel in SNAPSHOT_FILES
+                         if (root / rel).exists()}}
+        atomic_write_bytes(root / SIDECAR, json.dumps(side, indent=1).encode())
+    after = inspect(root, side)
+    if after.damage:
+        raise DatasetError(f"{root}: still damaged after repair ({after.damage[0]}); the "
+                           f"files moved are in {backup}")
+    lines.append(f"backup of every file moved or replaced: {backup}")
+    return RepairResult(m, frames, dropped, tuple(lines), backup)
+
+
+def _rows_below(path: Path, limit: int) -> int:
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    index = pq.read_table(path, columns=["index"]).column("index")
+    return int(pc.sum(pc.less(index, limit)).as_py() or 0)
