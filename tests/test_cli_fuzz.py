@@ -415,3 +415,16 @@ def test_as_a_real_process(workspace: Path, argv: list[str], needle: str) -> Non
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and needle in lines[0], proc.stderr
     assert _tree(workspace) == before
+
+
+def test_an_os_error_is_one_line(workspace: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The safety net behind the checks: an OSError that gets past them (a disk that fills,
+    a folder whose permissions change mid-run) is one line naming the file, exit 2."""
+    import sherlearn.report
+
+    def refuse(*_args: object, **_kw: object) -> None:
+        raise PermissionError(13, "Permission denied", "new/rep/report.md")
+
+    monkeypatch.setattr(sherlearn.report, "report_from_paths", refuse)
+    line = assert_refused(workspace, ["report", "logs", "--output", "new/rep"], "new/rep/report.md")
+    assert "Permission denied" in line
