@@ -104,14 +104,16 @@ def check_writable(path: Path, flag: str) -> None:
 
 
 def check_output_folder(path: Path, flag: str, *, force: bool = False,
-                        hint: str = "--force to overwrite it") -> None:
-    """Refuse an output folder that holds anything (unless ``force``) or cannot be written."""
+                        hint: str | None = "--force to overwrite it") -> None:
+    """Refuse an output folder that holds anything (unless ``force``) or cannot be written;
+    ``hint``: the flag that would allow it (None: there is none)."""
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{flag} {path} is a file, not a folder; choose another {flag}")
     if path.is_dir():
         if not force and any(not f.name.startswith(PROBE) for f in path.iterdir()):
-            raise ConfigError(f"{flag} {path} already exists and is not empty; pass {hint}, "
-                              f"or choose another {flag}")
+            allow = f"pass {hint}, or " if hint else ""
+            raise ConfigError(f"{flag} {path} already exists and is not empty; {allow}choose "
+                              f"another {flag}")
         try:
             fd, name = tempfile.mkstemp(dir=path, prefix=PROBE)
         except OSError as err:

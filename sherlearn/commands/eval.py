@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_output_folder(args.output, "--output", force=args.force)
     if args.record is not None:
-        check_output_folder(args.record, "--record", hint="a new folder")
+        check_output_folder(args.record, "--record", hint=None)
         if args.record.resolve() == args.output.resolve():
             raise ConfigError("--record and --output must be different folders")
     if args.robot == "ros" and args.render:
