@@ -229,6 +229,7 @@ def test_standin_without_master_exits_2_with_one_line(tmp_path: Path) -> None:
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("sherlearn standin: error: no ROS "
                                                           "master answered")
+    assert not (tmp_path / "key").exists()  # the key is made only once the master answered
 
 
 def test_every_reading_the_client_uses_has_an_age() -> None:

@@ -34,11 +34,13 @@ MASTER_SLACK_S = 0.4
 """Allowance over the master bound (probe period and timeout are in the bound already)."""
 TICK_S = 0.01
 JITTER_S = 0.02
-"""Scheduling jitter allowed over a stated bound on this shared 2-core machine: the wake-up
-lateness of a 10 ms sleeper beside the stand-in measured here (2026-12-15, 5 engineers' load)
-had p99.9 2.8-xx ms and max 7.8-xx ms; 20 ms covers that max with room. The stale-reading stop
-is held to the promise, ``RosPairConfig().stop_bound_s`` (120 ms), plus one control tick (the
-command in flight when the bound passes) plus this."""
+"""Slack over a stated stop bound: one control tick (the command in flight when the bound
+passes) plus 20 ms of scheduling jitter. Measured on this shared 2-core machine on 2026-12-15
+(a 10 ms sleeper beside the stand-in, 30 s each): wake-up lateness p99.9 / max 2.8 / 7.8 ms at
+load 0.2, 11.0 / 23.3 ms at load 4.3, 9.2 / 24.7 ms at load 4.7. A stale-reading trip comes at
+most one watchdog period plus one such lateness after the bound: 100 + 10 + 25 = 135 ms at
+worst, inside the promise (``RosPairConfig().stop_bound_s``, 120 ms, which already allows one
+period of lateness) plus this 30 ms."""
 
 PROBE = textwrap.dedent("""
     import sys, time, rospy

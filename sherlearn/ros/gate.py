@@ -220,12 +220,15 @@ class GateNode:
     (zero when no accepted command is held or the readings are stale).
     """
 
-    def __init__(self, config: RosPairConfig, key: bytes, log: Any = print) -> None:
+    def __init__(self, config: RosPairConfig, key: bytes | None = None, log: Any = print) -> None:
+        from sherlearn.ros.auth import load_key
         from sherlearn.ros.node import ensure_node
 
         self.config = cfg = config
         self._log = log
         self._rospy = rospy = ensure_node("sherlearn_gate", cfg.master_uri, cfg.connect_timeout_s)
+        # after the master answered: a relay that cannot start leaves no key file behind
+        key = key if key is not None else load_key(cfg.key_file or None, create=True)
         lim = {a: RobotLimits.for_arm(a, stale_after_s=cfg.stale_after_s) for a in ARMS}
         self.gates = {a: CommandGate(a, cfg.topics[a], key, lim[a]) for a in ARMS}
         self.kin = {a: SherKinematics.from_params(ROBOTS[a]) for a in ARMS}
@@ -312,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     import signal
 
     from sherlearn.errors import SherlearnError
-    from sherlearn.ros.auth import KEY_FILE_ENV, load_key
+    from sherlearn.ros.auth import KEY_FILE_ENV
 
     ap = argparse.ArgumentParser(
         prog="python -m sherlearn.ros.gate",
@@ -327,9 +330,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     prog = ap.prog
     try:
-        cfg = RosPairConfig(**({"master_uri": args.master_uri} if args.master_uri else {}))
-        key = load_key(args.key_file, create=True)
-        node = GateNode(cfg, key, log=lambda s: print(f"{prog}: {s}", flush=True))
+        cfg = RosPairConfig(**({"master_uri": args.master_uri} if args.master_uri else {}),
+                            key_file=args.key_file or "")
+        node = GateNode(cfg, log=lambda s: print(f"{prog}: {s}", flush=True))
     except SherlearnError as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2

@@ -57,6 +57,9 @@ class StandIn:
                  log: Any = None) -> None:
         self.config = cfg = config or RosPairConfig()
         self.command_timeout_s = command_timeout_s
+        rospy = ensure_node("sherlearn_standin", cfg.master_uri, cfg.connect_timeout_s)
+        self._rospy = rospy
+        # after the master answered: a stand-in that cannot start leaves no key file behind
         key = key if key is not None else load_key(cfg.key_file or None, create=True)
         self._log = log or (lambda s: print(f"sherlearn standin: {s}", flush=True))
         self.gates = {arm: CommandGate(arm, cfg.topics[arm], key,
@@ -65,8 +68,6 @@ class StandIn:
                       for arm in ARMS}
         self.last: dict[str, Limited] = {}
         self._dropped: set[tuple[str, str]] = set()
-        rospy = ensure_node("sherlearn_standin", cfg.master_uri, cfg.connect_timeout_s)
-        self._rospy = rospy
         self.sim = SimPair(AllParams(sim=SimParams(control_dt_s=cfg.control_dt_s)))
         self.trial = VesselTrial(self.sim, self.sim.params.eye)
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
