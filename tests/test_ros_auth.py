@@ -137,3 +137,20 @@ def test_the_key_is_no_command_line_option() -> None:
     options = {o for a in ap._subparsers._group_actions[0].choices["standin"]._actions  # type: ignore[union-attr]
                for o in a.option_strings}
     assert "--key-file" in options and not any(o in options for o in ("--key", "--secret"))
+
+
+def test_signed_json_resets_are_checked_like_commands() -> None:
+    clock = Clock()
+    topic = "/sherlearn/reset"
+    text = auth.sign_json(KEY, topic, {"episode": 3, "seed": 7}, clock)
+    got = auth.verify_json(KEY, topic, text, clock_ns=clock)
+    assert got is not None and (got["episode"], got["seed"]) == (3, 7)
+    assert auth.verify_json(KEY, topic, text, got["stamp_ns"], clock_ns=clock) is None  # replay
+    assert auth.verify_json(KEY, "/other", text, clock_ns=clock) is None
+    assert auth.verify_json(os.urandom(32), topic, text, clock_ns=clock) is None
+    forged = text.replace('"seed": 7', '"seed": 8')
+    assert forged != text and auth.verify_json(KEY, topic, forged, clock_ns=clock) is None
+    for junk in ('{"episode": 3, "seed": 7}', "not json", "[]", '{"mac": 1, "stamp_ns": 0}'):
+        assert auth.verify_json(KEY, topic, junk, clock_ns=clock) is None
+    clock.t += int(5.1e9)
+    assert auth.verify_json(KEY, topic, text, max_age_s=5.0, clock_ns=clock) is None  # old

@@ -368,7 +368,7 @@ ROGUE = textwrap.dedent("""
     import numpy as np, rospy
     from geometry_msgs.msg import TwistStamped, Vector3
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
+    from std_msgs.msg import Float64MultiArray, String
     from sherlearn.ros import auth
     rospy.init_node("rogue", disable_signals=True)
     lin, ang = "/eyerobot2/desiredTipVelocities", "/eyerobot2/desiredTipVelocitiesAngular"
@@ -378,6 +378,9 @@ ROGUE = textwrap.dedent("""
     rospy.Subscriber("/eye_robot/ScleraForces", Float64MultiArray,
                      lambda m: force.append(float(np.hypot(m.data[0], m.data[1]))))
     rospy.Subscriber("/eye_robot/JointState", JointState, lambda m: qd.append(list(m.velocity)))
+    episodes = []
+    rospy.Subscriber("/sherlearn/task", String, lambda m: episodes.append(json.loads(m.data)["episode"]))
+    reset = rospy.Publisher("/sherlearn/reset", String, queue_size=1, latch=True)
     deadline = time.monotonic() + 60
     while min(p.get_num_connections() for p in (*plain, signed)) < 1 or not force or not qd:
         assert time.monotonic() < deadline, "the rogue did not connect"
@@ -385,9 +388,11 @@ ROGUE = textwrap.dedent("""
     keys = {"forged": os.urandom(32), "signed": auth.load_key()}
     out = []
     for mode, tw, seconds in json.loads(sys.argv[1]):
-        f0, q0 = len(force), len(qd)
+        f0, q0, e0 = len(force), len(qd), len(episodes)
         signer = auth.Signer(keys[mode], auth.signed_topic(lin)) if mode in keys else None
         end = time.monotonic() + seconds
+        if mode == "reset":  # a reset of the trial, unsigned (latched: delivered on connect)
+            reset.publish(String(json.dumps({"episode": 999, "seed": 5})))
         while time.monotonic() < end:
             if mode == "plain":
                 plain[0].publish(Vector3(*tw[:3]))
@@ -399,7 +404,8 @@ ROGUE = textwrap.dedent("""
         f, q = np.array(force[f0:]), np.abs(np.array(qd[q0:]))  # mN (the JHU unit)
         out.append({"mode": mode, "force_first_mN": f[0], "force_max_mN": f.max(),
                     "force_min_mN": f.min(), "qd_max": q.max(axis=0).tolist(),
-                    "qd_max_settled": q[10:].max(axis=0).tolist()})  # past the servo's step
+                    "qd_max_settled": q[10:].max(axis=0).tolist(),  # past the servo's step
+                    "episodes": sorted(set(episodes[e0:]))})
     print(json.dumps(out), flush=True)
 """)
 
@@ -409,19 +415,21 @@ def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: 
     unsigned (the JHU Vector3 topic) and then with a forged signature (signed topic): the
     stand-in's sclera force does not move. Then, signed with the client's key: a 50 mm/s
     command runs at the robot's speed limit, and the 12 mm/s push stops at its sclera limit.
+    An unsigned reset of the trial is dropped too.
     (On main, before the gate, the unsigned push drove the force to 2,261 mN.)"""
     import json
 
     from sherlearn.params import ROBOTS, SCLERA_LIMIT_N
 
     push = [12.0, 0, 0, 0, 0, 0]
-    phases = [["idle", push, 1.0], ["plain", push, 3.0], ["forged", push, 3.0],
+    phases = [["idle", push, 1.0], ["reset", push, 1.0], ["plain", push, 3.0], ["forged", push, 3.0],
               ["signed", [0, 0, -50.0, 0, 0, 0], 0.25], ["idle", push, 0.3],
               ["signed", push, 3.0]]
     p = world.spawn([sys.executable, "-c", ROGUE, json.dumps(phases)])
     out, err = p.communicate(timeout=150)
     assert p.returncode == 0, err
-    idle, plain, forged, fast, _, signed = json.loads(out.strip().splitlines()[-1])
+    idle, reset, plain, forged, fast, _, signed = json.loads(out.strip().splitlines()[-1])
+    assert reset["episodes"] == [0], reset  # the trial was not reset
     base = idle["force_max_mN"]
     for ph in (plain, forged):
         print(f"\nrogue {ph['mode']}: right sclera force {ph['force_min_mN']:.1f}-"
@@ -440,6 +448,7 @@ def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: 
     log = (world.tmp / "standin.log").read_text()
     assert "ignoring unsigned commands on /eyerobot2/desiredTipVelocities from /rogue" in log, log
     assert "from /rogue (a claimed name): bad mac" in log, log
+    assert "dropping resets on /sherlearn/reset from /rogue" in log, log
 
 
 RELAY_DRIVER = textwrap.dedent("""

@@ -35,6 +35,9 @@ still listens on its plain topics, a rogue publishing there directly (see :mod:`
 clocks of the client and the robot side must agree within ``max_age_s`` (NTP across machines);
 a clock step makes the robot side drop commands, i.e. stop: it fails safe.
 
+The stand-in's episode resets (``std_msgs/String`` JSON on the reset topic) carry the same kind
+of MAC and stamp in their JSON (:func:`sign_json`), so a rogue cannot reset the trial either.
+
 The key: 32 random bytes as 64 hex digits in a file readable by its owner only
 (``$SHERLEARN_ROS_KEY_FILE``, default ``~/.config/sherlearn/ros_command.key``), or the hex
 digits in ``$SHERLEARN_ROS_KEY``; never on a command line, where ``ps`` shows it to everyone.
@@ -46,6 +49,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import os
 import secrets
 import struct
@@ -228,6 +232,37 @@ class Verifier:
     def _no(self, reason: str, tw: Array, seq: int, age: float) -> Verdict:
         setattr(self.stats, reason, getattr(self.stats, reason) + 1)
         return Verdict(False, np.zeros(6), reason, seq, age)
+
+
+# ------------------------------------------------------------------ signed JSON (stand-in resets)
+def sign_json(key: bytes, topic: str, fields: dict[str, Any], clock_ns: Any = time.time_ns) -> str:
+    """``fields`` + a wall-clock stamp, as JSON carrying an HMAC over the topic and the rest."""
+    doc = {**fields, "stamp_ns": int(clock_ns())}
+    body = json.dumps(doc, sort_keys=True)
+    return json.dumps({**doc, "mac": _mac_text(key, topic, body)})
+
+
+def verify_json(key: bytes, topic: str, text: str, last_stamp_ns: int = -1,
+                max_age_s: float = MAX_AGE_S, clock_ns: Any = time.time_ns) -> dict[str, Any] | None:
+    """The fields of a :func:`sign_json` message, or None: unsigned, bad MAC, outside the
+    freshness window, or not newer than ``last_stamp_ns``."""
+    try:
+        doc = json.loads(text)
+        mac_hex = doc.pop("mac")
+        stamp = int(doc["stamp_ns"])
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if not isinstance(mac_hex, str) or not hmac.compare_digest(
+            mac_hex, _mac_text(key, topic, json.dumps(doc, sort_keys=True))):
+        return None
+    if not abs(int(clock_ns()) - stamp) * 1e-9 <= max_age_s or stamp <= last_stamp_ns:
+        return None
+    return dict(doc)
+
+
+def _mac_text(key: bytes, topic: str, body: str) -> str:
+    msg = TAG.encode() + b"\0json\0" + topic.encode() + b"\0" + body.encode()
+    return hmac.new(key, msg, hashlib.sha256).hexdigest()
 
 
 def signed_topic(linear_cmd: str) -> str:

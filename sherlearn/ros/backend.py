@@ -91,7 +91,7 @@ class RosPair:
         self._latency: deque[float] = deque(maxlen=200_000)
         self.late_ticks = 0
         self.commands_sent = 0
-        key = auth.load_key(cfg.key_file or None)
+        self._key = key = auth.load_key(cfg.key_file or None)
         rospy = ensure_node(cfg.node_name, cfg.master_uri, cfg.connect_timeout_s)
         self._rospy = rospy
         self._pubs: dict[str, Any] = {}
@@ -249,8 +249,8 @@ class RosPair:
             self.reconnect()
         if self._reset_pub is not None and self.config.task_topic:
             episode = int(time.time_ns() // 1000) if episode is None else episode
-            self._reset_pub.publish(msgs.msg_class("std_msgs/String")(
-                json.dumps({"episode": episode, "seed": seed})))
+            self._reset_pub.publish(msgs.msg_class("std_msgs/String")(auth.sign_json(
+                self._key, self.config.reset_topic, {"episode": episode, "seed": seed})))
             deadline = self._now() + self.config.connect_timeout_s
             while (self._task or {}).get("episode") != episode:
                 if self._now() > deadline:

@@ -33,7 +33,7 @@ from sherlearn.env.task import VesselTrial, vessel_order_text
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
 from sherlearn.ros import msgs
-from sherlearn.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key
+from sherlearn.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key, verify_json
 from sherlearn.ros.config import RosPairConfig
 from sherlearn.ros.gate import CommandGate, Limited, RobotLimits, subscribe_plain
 from sherlearn.ros.node import ensure_node
@@ -68,6 +68,7 @@ class StandIn:
                       for arm in ARMS}
         self.last: dict[str, Limited] = {}
         self._dropped: set[tuple[str, str]] = set()
+        self._key, self._reset_stamp = key, -1
         self.sim = SimPair(AllParams(sim=SimParams(control_dt_s=cfg.control_dt_s)))
         self.trial = VesselTrial(self.sim, self.sim.params.eye)
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
@@ -112,10 +113,18 @@ class StandIn:
                           f"{verdict.reason.replace('_', ' ')}")
 
     def _on_reset(self, msg: Any) -> None:
-        try:
-            req = json.loads(msg.data)
-        except ValueError:
+        """A reset signed with the key (auth.sign_json), newer than the last; others dropped.
+        Latched, it may reach a stand-in that joins late: accepted for connect_timeout_s."""
+        req = verify_json(self._key, self.config.reset_topic, str(msg.data), self._reset_stamp,
+                          max_age_s=self.config.connect_timeout_s)
+        if req is None:
+            caller = str(getattr(msg, "_connection_header", {}).get("callerid", "?"))
+            if ("reset", caller) not in self._dropped:
+                self._dropped.add(("reset", caller))
+                self._log(f"dropping resets on {self.config.reset_topic} from {caller} (a "
+                          "claimed name): not signed with the key, or old")
             return
+        self._reset_stamp = int(req["stamp_ns"])
         if req.get("episode") != self.episode:
             self._pending_reset = req
 
