@@ -208,3 +208,20 @@ def test_a_save_stopped_at_any_step_loads_and_resumes(tmp_path: Path,
         w2.finalize()
         contiguous(root, w2.num_episodes)
         assert sorted(read_conditions(root)) == list(range(w2.num_episodes))
+
+
+def test_a_sidecar_from_before_atomic_saves_resumes(four: Path, tmp_path: Path) -> None:
+    """A commit written before sizes and ``previous`` were recorded (files as a list) still
+    checks, resumes, and is then written in the new form."""
+    root = tmp_path / "ds"
+    shutil.copytree(four, root)
+    side_path = root / "meta/sherlearn.json"
+    side = json.loads(side_path.read_text())
+    side["commit"]["files"] = sorted(side["commit"]["files"])
+    side.pop("previous", None)
+    side_path.write_text(json.dumps(side))
+    assert load_dataset(root).num_episodes == 4
+    write(root, [5], resume=True)
+    contiguous(root, 5)
+    side = json.loads(side_path.read_text())
+    assert isinstance(side["commit"]["files"], dict) and side["previous"]["total_episodes"] == 4

@@ -239,16 +239,19 @@ def check_dataset(root: str | Path) -> dict[str, Any]:
     Raises:
         DatasetError: missing, corrupt, truncated, or files that disagree with info.json.
     """
-    root = Path(root)
+    return _checked(Path(root))[2]
+
+
+def _checked(root: Path) -> tuple[dict[str, Any] | None, DatasetState, dict[str, Any]]:
     if not root.exists():
         raise DatasetError(f"no dataset at {root}: the folder does not exist")
-    _, state = _state(root)
+    side, state = _state(root)
     if state.damage:
         raise DatasetError(f"{root} is damaged: {_damage_message(root, state)}")
     info = _info(root)
     if int(info.get("total_episodes", 0)) == 0:
         raise DatasetError(f"{root} holds no episodes")
-    return info
+    return side, state, info
 
 
 def load_dataset(root: str | Path, repo_id: str | None = None, **kwargs: Any) -> LeRobotDataset:
@@ -261,8 +264,7 @@ def load_dataset(root: str | Path, repo_id: str | None = None, **kwargs: Any) ->
             committed ones (the uncommitted episode's files are present and not counted).
     """
     root = Path(root)
-    check_dataset(root)
-    side, state = _state(root)
+    side, state, _ = _checked(root)
     if state.interrupted:
         kwargs.setdefault("episodes", list(range(state.episodes)))
     if repo_id is None:

@@ -414,8 +414,7 @@ def settle(root: Path, side: Mapping[str, Any] | None, state: DatasetState) -> l
             if (root / rel).is_dir():
                 fsync_dir(root / rel)
         n = int(side["commit"]["total_episodes"])
-        done.append(f"completed the save of episode {n - 1} (killed before its commit); "
-                    f"{n} episode(s)")
+        done.append(f"completed a save killed before its commit point: {n} episode(s)")
     if stage.exists():
         shutil.rmtree(stage)
         if not done:
