@@ -225,3 +225,19 @@ def test_a_sidecar_from_before_atomic_saves_resumes(four: Path, tmp_path: Path) 
     contiguous(root, 5)
     side = json.loads(side_path.read_text())
     assert isinstance(side["commit"]["files"], dict) and side["previous"]["total_episodes"] == 4
+
+
+def test_repair_with_no_intact_episode_leaves_an_empty_dataset_to_resume(
+        four: Path, tmp_path: Path) -> None:
+    from sherlearn.record.repair import repair
+
+    root = tmp_path / "ds"
+    shutil.copytree(four, root)
+    _truncate(root, "data/chunk-000/file-000.parquet")
+    res = repair(root)
+    assert (res.episodes, res.dropped) == (0, (0, 1, 2, 3))
+    assert not (root / "meta/stats.json").exists() and (res.backup / "meta/stats.json").exists()
+    assert repair(root).lines[0] == "nothing is damaged"
+    write(root, [7], resume=True)
+    contiguous(root, 1)
+    assert read_conditions(root)[0] == {"seed": 0, "mode": "bmat"}

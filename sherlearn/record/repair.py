@@ -254,6 +254,9 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
             stats = serialize_dict(_stats_of(kept_rows))
             new_small["meta/stats.json"] = json.dumps(stats, indent=4,
                                                       ensure_ascii=False).encode()
+        elif (root / "meta/stats.json").exists():  # no episode: no stats (lerobot starts anew)
+            move.append("meta/stats.json")
+            lines.append("moving meta/stats.json to the backup")
         tasks = root / "meta/tasks.parquet"
         if parquet_rows(tasks) is None and "meta/tasks.parquet" in commit.get("snapshot", {}):
             new_small["meta/tasks.parquet"] = base64.b64decode(
@@ -267,7 +270,12 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
 
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     backup = root.parent / f"{root.name}.repair-{stamp}"
-    backup.mkdir()
+    for i in range(1, 100):  # two repairs within a second: a folder each
+        try:
+            backup.mkdir()
+            break
+        except FileExistsError:
+            backup = root.parent / f"{root.name}.repair-{stamp}-{i}"
     if side_problem:  # unreadable: it goes, whole, to the backup
         (backup / SIDECAR).parent.mkdir(parents=True, exist_ok=True)
         os.replace(root / SIDECAR, backup / SIDECAR)
