@@ -67,6 +67,9 @@ def test_unsigned_forged_and_altered_commands_are_dropped() -> None:
     garbage = twist_stamped()
     garbage.header.frame_id = f"{auth.TAG} {2**64} {'0' * 64}"
     assert ver.check(garbage).reason == "bad_mac"
+    for frame in (f"{auth.TAG} \u00b2 {'0' * 64}", f"{auth.TAG} 1 {'\u00e9' * 64}"):
+        garbage.header.frame_id = frame  # non-ASCII digits or MAC: dropped, never an exception
+        assert not ver.check(garbage).ok
     assert ver.stats.accepted == 0 and not ver.check(plain).ok
 
 

@@ -176,7 +176,7 @@ class Verdict(NamedTuple):
 
     ok: bool
     twist: Array
-    reason: str  # "" when accepted; else "unsigned", "bad mac", "stale", "replay"
+    reason: str  # "" when accepted; else "unsigned", "bad_mac", "stale", "replay"
     seq: int
     age_s: float
 
@@ -215,10 +215,11 @@ class Verifier:
         stamp = int(msg.header.stamp.secs) * 1_000_000_000 + int(msg.header.stamp.nsecs)
         age = (int(self._clock_ns()) - stamp) * 1e-9
         parts = str(msg.header.frame_id or "").split(" ")
-        if len(parts) != 3 or parts[0] != TAG or not parts[1].isdigit():
+        if (len(parts) != 3 or parts[0] != TAG or not parts[1].isascii()
+                or not parts[1].isdigit()):
             return self._no("unsigned", tw, -1, age)
         seq = int(parts[1])
-        if seq >= 2**64 or not hmac.compare_digest(
+        if seq >= 2**64 or not parts[2].isascii() or not hmac.compare_digest(
                 parts[2], mac(self._key, self.topic, seq, stamp, tw)):
             return self._no("bad_mac", tw, seq, age)
         if not abs(age) <= self.max_age_s:
@@ -252,7 +253,7 @@ def verify_json(key: bytes, topic: str, text: str, last_stamp_ns: int = -1,
         stamp = int(doc["stamp_ns"])
     except (ValueError, KeyError, TypeError, AttributeError):
         return None
-    if not isinstance(mac_hex, str) or not hmac.compare_digest(
+    if not isinstance(mac_hex, str) or not mac_hex.isascii() or not hmac.compare_digest(
             mac_hex, _mac_text(key, topic, json.dumps(doc, sort_keys=True))):
         return None
     if not abs(int(clock_ns()) - stamp) * 1e-9 <= max_age_s or stamp <= last_stamp_ns:

@@ -391,6 +391,8 @@ class RosPair:
         """Achieved command rate and latency (within episodes: gaps > 5 periods are skipped).
 
         ``latency_*``: from the observation a command was computed from to its publish.
+        ``watchdog_late_max_ms``: the watchdog thread's worst wake-up lateness (jitter on its
+        10 ms deadlines; the stop bound allows one period of it).
         """
         t = np.asarray(self._pub_times)
         d = np.diff(t) if t.size > 1 else np.zeros(0)
@@ -407,6 +409,8 @@ class RosPair:
             "period_max_ms": float(d.max() * 1e3) if d.size else math.nan,
             "latency_p50_ms": pct(lat, 50) * 1e3, "latency_p99_ms": pct(lat, 99) * 1e3,
             "late_ticks": float(self.late_ticks),
+            "watchdog_late_max_ms": (wd.max_late_s * 1e3 if (wd := getattr(self, "watchdog", None))
+                                     else math.nan),
         }
 
     def summary(self) -> str:
@@ -415,4 +419,5 @@ class RosPair:
                 f"{s['period_p50_ms']:.2f} ms, p99 {s['period_p99_ms']:.2f} ms, max "
                 f"{s['period_max_ms']:.1f} ms), observation->command latency p50 "
                 f"{s['latency_p50_ms']:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms, "
-                f"{int(s['late_ticks'])} late ticks")
+                f"{int(s['late_ticks'])} late ticks, watchdog woke up to "
+                f"{s['watchdog_late_max_ms']:.1f} ms late")

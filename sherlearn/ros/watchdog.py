@@ -35,6 +35,10 @@ class Watchdog:
         zero: publishes zero velocity on every arm (must not raise).
         master_probe: blocking call that raises when the master does not answer.
         clock: monotonic seconds.
+
+    Attributes:
+        max_late_s: the thread's worst wake-up lateness on its 10 ms deadlines so far, while
+            the control loop was commanding (a stalled loop's robots are already zeroed).
     """
 
     def __init__(self, channels: list[str], stale_after_s: float, command_timeout_s: float,
@@ -150,7 +154,8 @@ class Watchdog:
         next_s = self._clock()
         while not self._stop.is_set():
             now = self._clock()
-            self.max_late_s = max(self.max_late_s, now - next_s)
+            if now - self.last_command_s <= self.command_timeout_s:  # while the loop commands
+                self.max_late_s = max(self.max_late_s, now - next_s)
             self.check(now)
             next_s += WATCHDOG_PERIOD_S
             delay = next_s - self._clock()
