@@ -16,7 +16,11 @@ One :class:`CommandGate` per arm, used by the stand-in (which is the robot) and 
       -> stand-in: the servo;  GateNode: the robot's plain command topics (ArmTopics)
 
 These limits are the robot's last line, not a second safety layer: the client's barrier keeps
-|F_s| under 110 mN, so a healthy client never meets them.
+|F_s| under 110 mN, so a healthy client never meets them. The force limit acts on the reading,
+so the force ends above 120 mN by what one tick of motion and the servo's stop add: peaks of
+130.0-132.5 mN for a 12 mm/s sideways push on the simulated eye (tests/test_ros_gate.py), where
+the same push without the limit reaches 2.3-2.8 N. The relay computes J_SB from sherlearn's
+kinematic model (params.py, partly estimated), not from the controller's own.
 
 The relay is only as good as the controller's isolation. ROS 1 cannot keep a rogue node off the
 controller's plain topics; the relay watches the master and says once per node when anyone else
