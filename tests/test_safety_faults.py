@@ -1,14 +1,16 @@
 """Faults stop the arm (zero joint velocity), are reported, and the loop keeps running."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 
+from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ROBOTS
 from sherlearn.safety import ArmSafety, Fault, SafetyConfig, SafetyLayer
 
 DT = 0.01
+KIN = SherKinematics.from_params(ROBOTS["right"])
 
 
 @dataclass
@@ -18,6 +20,8 @@ class Reading:
     insertion_depth: float = 0.012
     force_stamp_s: float = 0.0
     joint_stamp_s: float = 0.0
+    tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tip_pose: np.ndarray = field(default_factory=lambda: KIN.forward(np.zeros(5)))
 
 
 def arm(**kw) -> ArmSafety:

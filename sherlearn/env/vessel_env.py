@@ -24,7 +24,7 @@ from sherlearn.errors import InvalidActionError
 from sherlearn.features import OBSERVATION_FEATURES
 from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
 from sherlearn.robot import ControlLoop, PairObservation, observation_dict
-from sherlearn.safety import PairReport, SafetyLayer, SafetyMode
+from sherlearn.safety import PairReport, SafetyConfig, SafetyLayer, SafetyMode
 
 F32 = np.float32
 
@@ -47,6 +47,9 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         physics_dt_s, control_dt_s: simulation rates (1 kHz and 100 Hz by default).
         render_mode: ``"rgb_array"`` renders the microscope camera (needs ``MUJOCO_GL=egl``
             on a headless machine).
+        params: the plant (eye, port, sensors); its ``sim`` rates are replaced by the rates
+            above. The safety layer never reads it.
+        safety_config: the safety layer's settings (``safety`` sets their mode).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -60,13 +63,17 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        params: AllParams | None = None,
+        safety_config: SafetyConfig | None = None,
     ) -> None:
         super().__init__()
-        self.params = AllParams(sim=SimParams(physics_dt_s, control_dt_s, time_limit_s))
+        plant = params or AllParams()
+        self.params = AllParams(plant.eye, plant.sensors,
+                                SimParams(physics_dt_s, control_dt_s, time_limit_s))
         self.safety_mode = SafetyMode.parse(safety)
         self.sim = SimPair(self.params)
         self.trial = VesselTrial(self.sim, self.params.eye)
-        self.safety = SafetyLayer(self.safety_mode, control_dt_s)
+        self.safety = SafetyLayer(self.safety_mode, control_dt_s, safety_config)
         self.loop = ControlLoop(self.sim, self.safety)
         self.render_mode = render_mode
         self._size = (height, width)

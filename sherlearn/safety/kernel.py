@@ -1,14 +1,15 @@
 r"""The safety layer's arithmetic for one arm and one tick, compiled (numba).
 
-The definitions live in :mod:`sherlearn.safety.qp` (``joint_bounds``, ``barrier_rows``,
-``build_joint_qp``) and :mod:`sherlearn.kinematics` (``body_jacobian_closed_form``): readable
+The definitions live in :mod:`sherlearn.safety.qp` (``joint_bounds``, ``build_joint_qp``),
+:mod:`sherlearn.safety.guards` (``guard_rows``) and :mod:`sherlearn.kinematics`
+(``body_jacobian_closed_form``): readable
 numpy, what the tests and the docs use. Here the same arithmetic runs in two compiled calls per
 arm and tick around the solver, writing into buffers allocated once, because at 100 Hz x 2 arms
 the Python overhead of ~40 small numpy calls cost more than the QP itself (profile in
 benchmarks/README.md). ``tests/test_safety_kernel.py`` pins these to the definitions.
 
 :func:`prepare` fills the QP of the module docstring of :mod:`sherlearn.safety.qp` in daqp's
-form (simple bounds first, then the barrier rows with a lower bound of -inf);
+form (simple bounds first, then the guard rows with a lower bound of -inf);
 :func:`finish` clips the solution to the joint bounds and measures what the report needs.
 """
 
@@ -20,15 +21,25 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.safety.qp import BARRIER_HALF_ANGLE_RAD, COS_HALF, NO_LOWER
+from sherlearn.safety.guards import POLYGON_SIDES, GuardConfig
+from sherlearn.safety.qp import NO_LOWER
 
 Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 # Layout of the scalar vector passed to prepare().
-S_DT, S_K_HAT, S_DEPTH, S_LIMIT, S_ENGAGE, S_DIST_X, S_DIST_Y = range(7)
-S_LENGTH, S_PITCH_OFFSET, S_DAMPING, S_BARRIER = range(7, 11)
-S_HALF, S_COS_HALF = 11, 12  # the barrier's half angle, from sherlearn.safety.qp
-N_SCALARS = 13
+S_DT, S_DEPTH, S_LENGTH, S_PITCH_OFFSET, S_DAMPING, S_GUARDS = range(6)
+S_CUT, S_DECAY, S_SAFE_R, S_NEAR_ZONE, S_SPEED_CAP = range(6, 11)
+S_TIP_ENGAGE, S_TIP_CUT, S_KC_LO, S_KC_HI, S_D_LO, S_D_HI, S_RETRACT = range(11, 18)
+S_CORNERS = 18  # 4 corners x (k dt, c), sherlearn.safety.guards.PlantSet.corners
+S_SIDES = 26  # POLYGON_SIDES, passed in: numba freezes globals into its on-disk cache
+S_ACCEL_STEP = 27  # port_accel_mps2 x dt
+N_SCALARS = 28
+
+# Layout of the per-tick guard state vector (sherlearn.safety.guards.GuardInput).
+G_STEP, G_RATE, G_RATE_PREV, G_TIP_POS, G_TIP_ROT, G_TIP_FORCE, G_EYE = 0, 2, 4, 6, 9, 18, 21
+N_STATE = 24
+MAX_ROWS = POLYGON_SIDES + 4 + 1 + 2 + 6 + 2
 
 
 class Buffers:
@@ -36,24 +47,144 @@ class Buffers:
 
     def __init__(self) -> None:
         self.scalars = np.zeros(N_SCALARS)
-        # passed in, not read as globals: numba freezes globals into its on-disk cache, which
-        # does not notice an edit to qp.py
-        self.scalars[S_HALF], self.scalars[S_COS_HALF] = BARRIER_HALF_ANGLE_RAD, COS_HALF
+        self.scalars[S_SIDES] = POLYGON_SIDES
+        self.state = np.zeros(N_STATE)
         self.limits = np.zeros((4, 5))  # q_min, q_max, qd_max, qdd_max
         self.jac = np.zeros((6, 5))
         self.P = np.zeros((5, 5))
         self.c = np.zeros(5)
-        self.G = np.zeros((3, 5))
-        self.upper = np.zeros(8)
-        self.lower = np.full(8, NO_LOWER)
-        self.sense = np.zeros(8, dtype=np.intc)
+        self.G = np.zeros((MAX_ROWS, 5))
+        self.upper = np.zeros(5 + MAX_ROWS)
+        self.lower = np.full(5 + MAX_ROWS, NO_LOWER)
+        self.sense = np.zeros(5 + MAX_ROWS, dtype=np.intc)
+        self.groups = np.zeros(MAX_ROWS, dtype=np.intp)
+
+    def set_guards(self, cfg: GuardConfig, dt: float, on: bool) -> None:
+        """Write the guard settings of ``cfg`` into the scalars."""
+        sc = self.scalars
+        sc[S_GUARDS] = float(on)
+        sc[S_CUT], sc[S_DECAY], sc[S_SAFE_R] = cfg.cut_n, cfg.decay, cfg.safe_radius_m
+        sc[S_NEAR_ZONE] = cfg.near_zone_m
+        sc[S_SPEED_CAP] = cfg.near_speed_mps(dt) / math.sqrt(3.0)
+        sc[S_TIP_ENGAGE], sc[S_TIP_CUT] = cfg.tip_engage_n, cfg.tip_cut_n
+        sc[S_KC_LO], sc[S_KC_HI] = cfg.plant.contact_stiffness_npm
+        sc[S_D_LO], sc[S_D_HI] = cfg.depth_limits_m
+        sc[S_ACCEL_STEP] = cfg.port_accel_mps2 * dt
+        for i, (kdt, c) in enumerate(cfg.plant.corners(dt)):
+            sc[S_CORNERS + 2 * i], sc[S_CORNERS + 2 * i + 1] = kdt, c
+        self.state[G_EYE:G_EYE + 3] = cfg.eye_center_base_m
+
+
+@numba.njit(cache=True)
+def _row(G: Array, upper: Array, groups: IntArray, r: int, group: int, a0: float, a1: float,
+         a2: float, a3: float, a4: float, h: float) -> int:
+    G[r, 0], G[r, 1], G[r, 2], G[r, 3], G[r, 4] = a0, a1, a2, a3, a4
+    upper[5 + r] = h
+    groups[r] = group
+    return r + 1
+
+
+@numba.njit(cache=True)
+def _cube_axes(x: float, y: float, z: float) -> Array:
+    """sherlearn.safety.guards.cube_axes."""
+    norm = math.sqrt(x * x + y * y + z * z)
+    e3 = np.array([x, y, z]) / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(e3[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(e3, helper)
+    e1 /= math.sqrt(e1 @ e1)
+    e2 = np.cross(e3, e1)
+    axes = np.empty((3, 3))
+    for k in range(3):
+        th = 2.0 * math.pi * k / 3.0
+        axes[k] = e3 / math.sqrt(3.0) + math.sqrt(2.0 / 3.0) * (math.cos(th) * e1
+                                                               + math.sin(th) * e2)
+    return axes
+
+
+@numba.njit(cache=True)
+def _guards(jac: Array, force: Array, desired: Array, s: Array, g: Array, G: Array,
+            upper: Array, groups: IntArray) -> int:
+    """The rows of sherlearn.safety.guards.guard_rows, in its order; returns their count."""
+    dt, depth, gam = s[S_DT], s[S_DEPTH], s[S_DECAY]
+    r = 0
+    # sclera: every polygon normal at every corner of the (k, c) box
+    sx = np.empty(5)
+    sy = np.empty(5)
+    for i in range(5):
+        sx[i] = jac[0, i] - depth * jac[4, i]
+        sy[i] = jac[1, i] + depth * jac[3, i]
+    fx, fy = force[0], force[1]
+    sides = int(s[S_SIDES])
+    for j in range(sides):
+        ang = 2.0 * math.pi * j / sides
+        nx, ny = math.cos(ang), math.sin(ang)
+        bound = gam * s[S_CUT] + (1.0 - gam) * (nx * fx + ny * fy)
+        tightest = math.inf
+        for corner in range(4):
+            kdt, c = s[S_CORNERS + 2 * corner], s[S_CORNERS + 2 * corner + 1]
+            rate = nx * g[G_RATE] + ny * g[G_RATE + 1]
+            rest = (nx * g[G_STEP] + ny * g[G_STEP + 1]) - kdt * rate - c * (
+                rate - (nx * g[G_RATE_PREV] + ny * g[G_RATE_PREV + 1]))
+            known = nx * fx + ny * fy + max(rest, 0.0) - c * rate
+            tightest = min(tightest, (bound - known) / (kdt + c))
+        r = _row(G, upper, groups, r, 0, nx * sx[0] + ny * sy[0], nx * sx[1] + ny * sy[1],
+                 nx * sx[2] + ny * sy[2], nx * sx[3] + ny * sy[3], nx * sx[4] + ny * sy[4],
+                 tightest)
+    step = s[S_ACCEL_STEP]
+    r = _row(G, upper, groups, r, 5, sx[0], sx[1], sx[2], sx[3], sx[4], step + g[G_RATE])
+    r = _row(G, upper, groups, r, 5, -sx[0], -sx[1], -sx[2], -sx[3], -sx[4], step - g[G_RATE])
+    r = _row(G, upper, groups, r, 5, sy[0], sy[1], sy[2], sy[3], sy[4], step + g[G_RATE + 1])
+    r = _row(G, upper, groups, r, 5, -sy[0], -sy[1], -sy[2], -sy[3], -sy[4],
+             step - g[G_RATE + 1])
+    # retina: radial direction of the tip from the eye's centre, in {B}
+    rx = g[G_TIP_POS] - g[G_EYE]
+    ry = g[G_TIP_POS + 1] - g[G_EYE + 1]
+    rz = g[G_TIP_POS + 2] - g[G_EYE + 2]
+    rho = math.sqrt(rx * rx + ry * ry + rz * rz)
+    inv = 1.0 / max(rho, 1e-9)
+    a = np.empty(3)
+    for k in range(3):  # R^T u, R row-major in the state
+        a[k] = (g[G_TIP_ROT + k] * rx + g[G_TIP_ROT + 3 + k] * ry
+                + g[G_TIP_ROT + 6 + k] * rz) * inv
+    row = np.empty(5)
+    for i in range(5):
+        row[i] = (a[0] * jac[0, i] + a[1] * jac[1, i] + a[2] * jac[2, i]) * dt
+    r = _row(G, upper, groups, r, 1, row[0], row[1], row[2], row[3], row[4],
+             gam * (s[S_SAFE_R] - rho))
+    # tip force, once a contact is read
+    tfx, tfy, tfz = g[G_TIP_FORCE], g[G_TIP_FORCE + 1], g[G_TIP_FORCE + 2]
+    known = math.isfinite(tfx) and math.isfinite(tfy) and math.isfinite(tfz)
+    mag = math.sqrt(tfx * tfx + tfy * tfy + tfz * tfz) if known else 0.0
+    if known and mag > s[S_TIP_ENGAGE]:
+        for kc in (s[S_KC_LO], s[S_KC_HI]):
+            w = -kc * dt / mag
+            for i in range(5):
+                row[i] = w * (tfx * jac[0, i] + tfy * jac[1, i] + tfz * jac[2, i])
+            r = _row(G, upper, groups, r, 2, row[0], row[1], row[2], row[3], row[4],
+                     gam * (s[S_TIP_CUT] - mag))
+    # tip speed near the retina (or everywhere without a tip-force reading)
+    if rho > s[S_SAFE_R] - s[S_NEAR_ZONE] or not known:
+        cap = s[S_SPEED_CAP]
+        axes = _cube_axes(desired[0], desired[1], desired[2])
+        for k in range(3):
+            for i in range(5):
+                row[i] = axes[k, 0] * jac[0, i] + axes[k, 1] * jac[1, i] + axes[k, 2] * jac[2, i]
+            r = _row(G, upper, groups, r, 3, row[0], row[1], row[2], row[3], row[4], cap)
+            r = _row(G, upper, groups, r, 3, -row[0], -row[1], -row[2], -row[3], -row[4], cap)
+    # insertion range
+    r = _row(G, upper, groups, r, 4, jac[2, 0] * dt, jac[2, 1] * dt, jac[2, 2] * dt,
+             jac[2, 3] * dt, jac[2, 4] * dt, gam * max(0.0, s[S_D_HI] - depth))
+    if s[S_RETRACT] == 0.0:
+        r = _row(G, upper, groups, r, 4, -jac[2, 0] * dt, -jac[2, 1] * dt, -jac[2, 2] * dt,
+                 -jac[2, 3] * dt, -jac[2, 4] * dt, gam * max(0.0, depth - s[S_D_LO]))
+    return r
 
 
 @numba.njit(cache=True)
 def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Array,
-            s: Array, jac: Array, P: Array, c: Array, G: Array, upper: Array,
-            lower: Array) -> int:
-    """Jacobian, joint bounds, barrier rows and QP matrices; returns the barrier row count, or
+            s: Array, g: Array, jac: Array, P: Array, c: Array, G: Array, upper: Array,
+            lower: Array, groups: IntArray) -> int:
+    """Jacobian, joint bounds, guard rows and QP matrices; returns the guard row count, or
     -1 when the joint bounds leave no velocity (lower > upper: the QP is infeasible)."""
     dt = s[S_DT]
     # body_jacobian_closed_form
@@ -87,32 +218,17 @@ def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Arra
             P[i, j] = acc
             P[j, i] = acc
         P[i, i] += s[S_DAMPING]
-    # barrier_rows
-    if s[S_BARRIER] == 0.0:
+    if s[S_GUARDS] == 0.0:
         return 0
-    fx, fy = force[0], force[1]
-    if math.hypot(fx, fy) < s[S_ENGAGE]:
-        return 0
-    base = math.atan2(fy, fx)
-    kdt, depth = s[S_K_HAT] * dt, s[S_DEPTH]
-    free_x, free_y = fx + s[S_DIST_X] * dt, fy + s[S_DIST_Y] * dt
-    cut, half = s[S_LIMIT] * s[S_COS_HALF], s[S_HALF]
-    for r in range(3):
-        ang = base if r == 0 else (base - half if r == 1 else base + half)
-        nx, ny = math.cos(ang), math.sin(ang)
-        for i in range(5):
-            sx = kdt * (jac[0, i] - depth * jac[4, i])
-            sy = kdt * (jac[1, i] + depth * jac[3, i])
-            G[r, i] = nx * sx + ny * sy
-        upper[5 + r] = cut - (nx * free_x + ny * free_y)
-    return 3
+    return _guards(jac, force, desired, s, g, G, upper, groups)
 
 
 @numba.njit(cache=True)
 def finish(x: Array, jac: Array, P: Array, G: Array, upper: Array, lower: Array, rows: int,
-           weights: Array, free_twist: Array, depth: float, afc_active: bool
-           ) -> tuple[Array, Array, float, float, bool, float]:
-    """Clip to the bounds; applied twist, port rate, barrier_on, correction (see ArmReport)."""
+           groups: IntArray, weights: Array, free_twist: Array, depth: float, afc_active: bool
+           ) -> tuple[Array, Array, float, float, int, float]:
+    """Clip to the bounds; applied twist, port rate, the bitmask of the guards whose rows are
+    active (bit i: GUARD_NAMES[i]), correction (see ArmReport)."""
     qd = np.empty(5)
     at_bound = False
     for i in range(5):
@@ -123,12 +239,12 @@ def finish(x: Array, jac: Array, P: Array, G: Array, upper: Array, lower: Array,
     applied = jac @ qd
     rate_x = applied[0] - depth * applied[4]
     rate_y = applied[1] + depth * applied[3]
-    barrier_on = False
+    guards = 0
     for r in range(rows):
         if G[r] @ qd >= upper[5 + r] - 1e-9:
-            barrier_on = True
+            guards |= 1 << groups[r]
     correction = 0.0
-    if afc_active or barrier_on or at_bound:
+    if afc_active or guards or at_bound:
         # the nominal twist's unconstrained weighted least squares: P free = (W J)^T W twist
         rhs = np.empty(5)
         for i in range(5):
@@ -139,7 +255,7 @@ def finish(x: Array, jac: Array, P: Array, G: Array, upper: Array, lower: Array,
         free = np.linalg.solve(P, rhs)
         err = weights * (jac @ (qd - free))
         correction = math.sqrt(err @ err)
-    return qd, applied, rate_x, rate_y, barrier_on, correction
+    return qd, applied, rate_x, rate_y, guards, correction
 
 
 @numba.njit(cache=True)

@@ -5,8 +5,9 @@ Per arm, each control tick (the arms are independent: no registration between th
     nominal body twist (6,) --validate--> [fault: stop the arm]
       force reading --fresh?--> [stale/missing: stop the arm]
       1. AFC + switching policy (Alg. 1) + hybrid law (Eq. 10)    modes paper, barrier
-      2. sclera-force barrier rows (predicted |F| after one tick)  mode barrier
-      3. QP: joint speed and position limits (+ barrier)           all modes
+      2. guard rows, robust over a plant set (safety/guards.py):    mode barrier
+         sclera force, retina, tip force, insertion range
+      3. QP: joint speed and position limits (+ guards)            all modes
       --> joint velocities (5,) + ArmReport
 
 :class:`SafetyLayer` runs both arms and mints the :class:`~sherlearn.safety.command.SafeCommand`
@@ -26,13 +27,16 @@ from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
 from sherlearn.kinematics import SherKinematics
-from sherlearn.params import ARMS, ROBOTS, SCLERA_LIMIT_N, SherParams
+from sherlearn.params import ARMS, ROBOTS, SherParams
 from sherlearn.safety import kernel
 from sherlearn.safety.afc import AfcAxis, AfcConfig, hybrid_twist
 from sherlearn.safety.command import SafeCommand, mint
+from sherlearn.safety.guards import GUARD_NAMES, PORT_ACCEL, GuardConfig
 from sherlearn.safety.qp import JointQP, QPResult, solve_daqp, solve_joint_qp
 
 Array = NDArray[np.float64]
+SOFT = 8
+"""daqp's sense flag of a soft constraint."""
 _ZERO2 = np.zeros(2)
 _ZERO2.flags.writeable = False  # shared by reports: nobody may write into it
 
@@ -57,6 +61,10 @@ class Fault(enum.IntEnum):
     STALE_FORCE = 2
     SOLVER_FAILURE = 3
     INFEASIBLE = 4
+    GUARDS_RELAXED = 5
+    """No motion certifies the next tick (the guard rows are infeasible together with the joint
+    limits): the arm takes the motion that violates them least (soft rows, joint limits hard)
+    instead of stopping, since a stopped arm is pushed further by the eye and the other arm."""
 
 
 class ArmInput(Protocol):
@@ -68,6 +76,10 @@ class ArmInput(Protocol):
     def sclera_force(self) -> Array: ...
     @property
     def insertion_depth(self) -> float: ...
+    @property
+    def tip_pose(self) -> Array: ...
+    @property
+    def tip_force(self) -> Array: ...
     @property
     def force_stamp_s(self) -> float: ...
     @property
@@ -82,17 +94,11 @@ class SafetyConfig:
     afc: AfcConfig = field(default_factory=AfcConfig)
     scaling: tuple[float, ...] = (1.0,) * 6
     """K = diag(kappa_1..kappa_6), Eq. (10). Identity when the source already scaled."""
-    limit_n: float = SCLERA_LIMIT_N
-    margin_n: float = 0.010
-    """The barrier keeps the predicted force under limit - margin = 110 mN, which leaves 10 mN
-    for the FBG's noise and bias and for one tick of model error."""
-    engage_ratio: float = 0.5
-    """The barrier rows are added once |F| > engage_ratio * (limit - margin)."""
-    port_stiffness_npm: float = 100.0
-    """Geometric prior of the lateral stiffness at the port; k_hat = max(prior, 1/alpha)."""
-    disturbance_filter: float = 0.5
-    """Low-pass factor for the force rate the arm's own motion does not explain."""
-    disturbance_max_nps: float = 2.0
+    guards: GuardConfig = field(default_factory=GuardConfig)
+    """Barrier mode's guards and the plant set they hold for (sherlearn.safety.guards)."""
+    max_command: tuple[float, float] = (1.0, 10.0)
+    """|linear| [m/s] and |angular| [rad/s] components above these (80x and 19x the robots'
+    speeds) are not a command but a fault (BAD_COMMAND)."""
     stale_after_s: float = 0.05
     """A force or joint reading older than this (10 FBG updates at 200 Hz) stops the arm."""
     twist_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 0.02, 0.02, 0.002)
@@ -105,13 +111,10 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         if len(self.scaling) != 6 or len(self.twist_weights) != 6:
             raise ConfigError("SafetyConfig.scaling and twist_weights need 6 values each")
-        if not 0.0 < self.margin_n < self.limit_n:
-            raise ConfigError("SafetyConfig.margin_n must be in (0, limit_n)")
-        for name in ("stale_after_s", "port_stiffness_npm", "disturbance_max_nps"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"SafetyConfig.{name} must be > 0")
-        if not 0.0 <= self.disturbance_filter < 1.0:
-            raise ConfigError("SafetyConfig.disturbance_filter must be in [0, 1)")
+        if not self.stale_after_s > 0:
+            raise ConfigError("SafetyConfig.stale_after_s must be > 0")
+        if not (len(self.max_command) == 2 and all(x > 0 for x in self.max_command)):
+            raise ConfigError("SafetyConfig.max_command needs (linear m/s, angular rad/s) > 0")
 
 
 def _fields_equal(a: tuple[object, ...], b: object) -> bool:
@@ -136,6 +139,7 @@ class ArmReport(NamedTuple):
     desired_force_n: Array  # (2,)
     compliance_m_per_n: Array  # (2,)
     barrier_active: bool
+    """The sclera-force guard bound the command (bit 0 of ``guards``)."""
     correction: float
     """|W J (q_dot - q_dot_free)| [m/s]: how far the applied motion is from the nominal one's
     unconstrained least-squares tracking (angular rows weighted as in the QP). Zero when AFC,
@@ -144,6 +148,11 @@ class ArmReport(NamedTuple):
     joint_velocity: Array  # (5,) what was sent
     applied_twist: Array  # (6,) J q_dot
     desired_twist: Array  # (6,) after Eq. (10)
+    guards: int = 0
+    """Bit i set: guard GUARD_NAMES[i] (sclera, retina, tip_force, near_retina_speed, depth)
+    bound the command this tick."""
+    retracting: bool = False
+    """The operator's retract command was on (the minimum insertion lifted)."""
 
     def __eq__(self, other: object) -> bool:
         return _fields_equal(self, other)
@@ -151,8 +160,13 @@ class ArmReport(NamedTuple):
 
     @property
     def intervened(self) -> bool:
-        return bool(self.fault or any(self.afc_active) or self.barrier_active
+        return bool(self.fault or any(self.afc_active) or self.guards
                     or self.correction > 1e-4)
+
+    @property
+    def guard_names(self) -> tuple[str, ...]:
+        """The guards that bound the command this tick, by name."""
+        return tuple(n for i, n in enumerate(GUARD_NAMES) if self.guards >> i & 1)
 
 
 class ArmSafety:
@@ -175,15 +189,21 @@ class ArmSafety:
         sc = self._buf.scalars
         sc[kernel.S_DT], sc[kernel.S_DAMPING] = dt_s, config.damping
         sc[kernel.S_LENGTH], sc[kernel.S_PITCH_OFFSET] = self.kin.tool_length, self.kin.pitch_offset
-        sc[kernel.S_LIMIT] = config.limit_n - config.margin_n
-        sc[kernel.S_ENGAGE] = config.engage_ratio * sc[kernel.S_LIMIT]
-        sc[kernel.S_BARRIER] = float(config.mode is SafetyMode.BARRIER)
+        self._buf.set_guards(config.guards, dt_s, config.mode is SafetyMode.BARRIER)
+        self._max_lin, self._max_ang = config.max_command
+        self.retracting = False
         self.reset()
 
-    def _solve(self, rows: int) -> QPResult:
+    def _solve(self, rows: int, soft: bool = False) -> QPResult:
         """The QP that :func:`kernel.prepare` left in the buffers (the same matrices
-        :func:`~sherlearn.safety.qp.build_joint_qp` builds, tests/test_safety_kernel.py)."""
+        :func:`~sherlearn.safety.qp.build_joint_qp` builds, tests/test_safety_kernel.py).
+        ``soft``: the guard rows as daqp soft constraints (slack weight 1e6), the joint limits
+        hard."""
         b, n = self._buf, 5 + rows
+        if soft:  # every guard soft but the port's acceleration box
+            sense = b.sense[:n].copy()
+            sense[5:] = np.where(b.groups[:rows] == PORT_ACCEL, 0, SOFT)
+            return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], sense)
         if self.config.solver == "daqp":  # crossed bounds were caught by kernel.prepare
             return solve_daqp(b.P, b.c, b.G[:rows], b.upper[:n], b.lower[:n], b.sense[:n])
         qp = JointQP(b.P.copy(), b.c.copy(), b.G[:rows].copy(), b.upper[5:n].copy(),
@@ -193,49 +213,46 @@ class ArmSafety:
     def reset(self) -> None:
         for ax in self.axes:
             ax.reset()
-        self._prev_force: tuple[float, float] | None = None
-        self._prev_port_rate: tuple[float, float] = (0.0, 0.0)
-        self._disturbance: tuple[float, float] = (0.0, 0.0)
+        self._prev_force: tuple[float, float, float] | None = None  # fx, fy, stamp
+        self._step_n: tuple[float, float] = (0.0, 0.0)
+        self._rates: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_k-1, v_k-2
 
     def _stop(self, fault: Fault, message: str, twist: Array) -> tuple[Array, ArmReport]:
         zero = np.zeros(5)
-        self._prev_force = None
+        self._rates = (0.0, 0.0) + self._rates[:2]
         return zero, ArmReport(
             fault, message, (False, False), np.zeros(2),
             np.array([a.alpha for a in self.axes]), False,
             float(np.linalg.norm(np.nan_to_num(twist))), fault.name.lower(), zero, np.zeros(6),
-            np.zeros(6),
+            np.zeros(6), 0, self.retracting,
         )
 
     def step(self, nominal: Array, reading: ArmInput | None, t_s: float) -> tuple[Array, ArmReport]:
         """One tick: nominal body twist (6,) [m/s, rad/s] -> joint velocities (5,)."""
         cfg = self.config
         nominal = np.asarray(nominal, dtype=float)
-        if nominal.shape != (6,) or not kernel.all_finite(nominal):
-            return self._stop(Fault.BAD_COMMAND,
-                              f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
-                              f"{nominal.shape}" + ("" if nominal.shape != (6,) else
-                                                    " with non-finite values"), np.zeros(6))
-        if reading is None:
-            return self._stop(Fault.STALE_FORCE, "no force reading", nominal)
+        bad = self._bad_command(nominal)
+        if bad:
+            if cfg.mode is not SafetyMode.BARRIER:
+                return self._stop(Fault.BAD_COMMAND, bad, np.zeros(6))
+            # barrier mode brakes through the guards: a stop is a velocity step too, which a
+            # damped port turns into a force jump
+            nominal = np.zeros(6)
+        stale = self._stale(reading, t_s)
+        if stale:  # no guards without readings: stop (a bad command is said first)
+            fault = Fault.BAD_COMMAND if bad else Fault.STALE_FORCE
+            return self._stop(fault, f"{bad}; {stale}" if bad else stale, nominal)
+        assert reading is not None
         force = np.asarray(reading.sclera_force, dtype=float)
         q = np.asarray(reading.q, dtype=float)
-        if (force.shape != (2,) or q.shape != (5,) or not kernel.all_finite(force)
-                or not kernel.all_finite(q)):
-            return self._stop(Fault.STALE_FORCE, "force or joint reading missing or non-finite",
-                              nominal)
-        for what, stamp in (("force", reading.force_stamp_s), ("joint", reading.joint_stamp_s)):
-            age = t_s - stamp
-            if not age <= cfg.stale_after_s:  # NaN or missing stamps count as stale
-                return self._stop(Fault.STALE_FORCE,
-                                  f"{what} reading {age * 1e3:.0f} ms old (bound "
-                                  f"{cfg.stale_after_s * 1e3:.0f} ms)", nominal)
         fx, fy = float(force[0]), float(force[1])
 
         active = (False, False)
         f_d: Array = _ZERO2
         desired: Array
-        if cfg.mode is not SafetyMode.OFF:
+        if bad:
+            desired = nominal
+        elif cfg.mode is not SafetyMode.OFF:
             ox = self.axes[0].step(fx, t_s, self.dt)
             oy = self.axes[1].step(fy, t_s, self.dt)
             active = (ox.active, oy.active)
@@ -244,47 +261,85 @@ class ArmSafety:
                                    (ox.velocity_mps, oy.velocity_mps))
         else:
             desired = self._scaling * nominal
-        ax_, ay_ = self.axes[0].alpha, self.axes[1].alpha
-        alpha = np.array([ax_, ay_])
-        k_hat = max(cfg.port_stiffness_npm, 1.0 / max(min(ax_, ay_), 1e-9))
+        alpha = np.array([self.axes[0].alpha, self.axes[1].alpha])
         depth = float(reading.insertion_depth)
         if not math.isfinite(depth):
             depth = 0.0
-
-        # Force rate the arm's own last motion does not explain (the other arm, the eye).
-        if self._prev_force is not None:
-            a = cfg.disturbance_filter
-            ex = (fx - self._prev_force[0]) / self.dt - k_hat * self._prev_port_rate[0]
-            ey = (fy - self._prev_force[1]) / self.dt - k_hat * self._prev_port_rate[1]
-            dx = a * self._disturbance[0] + (1.0 - a) * ex
-            dy = a * self._disturbance[1] + (1.0 - a) * ey
-            norm = math.hypot(dx, dy)
-            if norm > cfg.disturbance_max_nps:
-                dx, dy = dx * cfg.disturbance_max_nps / norm, dy * cfg.disturbance_max_nps / norm
-            self._disturbance = (dx, dy)
-        self._prev_force = (fx, fy)
-
         b = self._buf
         sc = b.scalars
-        sc[kernel.S_K_HAT], sc[kernel.S_DEPTH] = k_hat, depth
-        sc[kernel.S_DIST_X], sc[kernel.S_DIST_Y] = self._disturbance
-        rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.jac, b.P, b.c,
-                              b.G, b.upper, b.lower)
+        sc[kernel.S_DEPTH] = depth
+        sc[kernel.S_RETRACT] = float(self.retracting)
+        if sc[kernel.S_GUARDS]:
+            self._guard_state(fx, fy, float(reading.force_stamp_s), reading)
+        rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.state, b.jac,
+                              b.P, b.c, b.G, b.upper, b.lower, b.groups)
         res = self._solve(rows) if rows >= 0 else QPResult(None, "infeasible")
+        fault, message = (Fault.BAD_COMMAND, bad + "; braking") if bad else (Fault.OK, "")
+        if res.qd is None and res.status == "infeasible" and rows > 0:
+            res = self._solve(rows, soft=True)
+            relaxed = f"guards relaxed ({rows} rows infeasible)"
+            fault, message = ((fault, f"{message}, {relaxed}") if bad
+                              else (Fault.GUARDS_RELAXED, relaxed))
         if res.qd is None:
             fault = Fault.INFEASIBLE if res.status == "infeasible" else Fault.SOLVER_FAILURE
-            self._prev_port_rate = (0.0, 0.0)
-            why = f"{rows} barrier rows" if rows >= 0 else "joint bounds crossed: a joint is past its limit"
-            zero, rep = self._stop(fault, f"QP {res.status} ({why})", nominal)
-            self._prev_force = (fx, fy)
-            return zero, rep
-        qd, applied, rate_x, rate_y, barrier_on, correction = kernel.finish(
-            res.qd, b.jac, b.P, b.G, b.upper, b.lower, rows, self._weights,
+            why = f"{rows} guard rows" if rows >= 0 else "joint bounds crossed: a joint is past its limit"
+            return self._stop(fault, f"QP {res.status} ({why})", nominal)
+        qd, applied, rate_x, rate_y, guards, correction = kernel.finish(
+            res.qd, b.jac, b.P, b.G, b.upper, b.lower, rows, b.groups, self._weights,
             self._scaling * nominal, depth, active[0] or active[1])
-        self._prev_port_rate = (rate_x, rate_y)
-        report = ArmReport(Fault.OK, "", active, f_d, alpha, barrier_on, correction,
-                           res.status, qd, applied, desired)
+        self._rates = (rate_x, rate_y) + self._rates[:2]
+        report = ArmReport(fault, message, active, f_d, alpha, bool(guards & 1), correction,
+                           res.status, qd, applied, desired, guards, self.retracting)
         return qd, report
+
+    def _stale(self, reading: ArmInput | None, t_s: float) -> str:
+        """Why the readings cannot be used, or "" when they can."""
+        if reading is None:
+            return "no force reading"
+        force = np.asarray(reading.sclera_force, dtype=float)
+        q = np.asarray(reading.q, dtype=float)
+        if (force.shape != (2,) or q.shape != (5,) or not kernel.all_finite(force)
+                or not kernel.all_finite(q)):
+            return "force or joint reading missing or non-finite"
+        bound = self.config.stale_after_s
+        for what, stamp in (("force", reading.force_stamp_s), ("joint", reading.joint_stamp_s)):
+            age = t_s - stamp
+            if not age <= bound:  # NaN or missing stamps count as stale
+                return f"{what} reading {age * 1e3:.0f} ms old (bound {bound * 1e3:.0f} ms)"
+        return ""
+
+    def _bad_command(self, nominal: Array) -> str:
+        """Why ``nominal`` is not a command, or "" when it is one."""
+        if nominal.shape != (6,) or not kernel.all_finite(nominal):
+            return (f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
+                    f"{nominal.shape}" + ("" if nominal.shape != (6,) else
+                                          " with non-finite values"))
+        big = max(abs(float(x)) for x in nominal[:3]), max(abs(float(x)) for x in nominal[3:])
+        if big[0] > self._max_lin or big[1] > self._max_ang:
+            return (f"nominal twist out of range: |v| {big[0]:.3g} m/s, |w| {big[1]:.3g} rad/s "
+                    f"(bounds {self._max_lin:g} m/s, {self._max_ang:g} rad/s)")
+        return ""
+
+    def _guard_state(self, fx: float, fy: float, stamp: float, reading: ArmInput) -> None:
+        """The guards' inputs (sherlearn.safety.guards.GuardInput) into the state vector: the
+        force's measured change per tick (from the last two readings' stamps; a reading
+        without a new stamp keeps the last change), the last two port rates, the tip."""
+        prev = self._prev_force
+        if prev is not None and stamp > prev[2]:
+            scale = self.dt / (stamp - prev[2])
+            self._step_n = ((fx - prev[0]) * scale, (fy - prev[1]) * scale)
+        elif prev is None:
+            self._step_n = (0.0, 0.0)
+        if prev is None or stamp > prev[2]:
+            self._prev_force = (fx, fy, stamp)
+        g = self._buf.state
+        g[kernel.G_STEP], g[kernel.G_STEP + 1] = self._step_n
+        g[kernel.G_RATE:kernel.G_RATE + 2] = self._rates[:2]
+        g[kernel.G_RATE_PREV:kernel.G_RATE_PREV + 2] = self._rates[2:]
+        pose = np.asarray(reading.tip_pose, dtype=float)
+        g[kernel.G_TIP_POS:kernel.G_TIP_POS + 3] = pose[:3, 3]
+        g[kernel.G_TIP_ROT:kernel.G_TIP_ROT + 9] = pose[:3, :3].ravel()
+        g[kernel.G_TIP_FORCE:kernel.G_TIP_FORCE + 3] = np.asarray(reading.tip_force, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -331,6 +386,14 @@ class SafetyLayer:
     def reset(self) -> None:
         for a in self.arms.values():
             a.reset()
+            a.retracting = False
+
+    def retract(self, arm: str, on: bool = True) -> None:
+        """The operator's named retract command: while on, ``arm``'s minimum insertion is lifted
+        so the tool may leave its port (every report says so: ``ArmReport.retracting``)."""
+        if arm not in self.arms:
+            raise ConfigError(f"unknown arm {arm!r}; choose one of: {', '.join(ARMS)}")
+        self.arms[arm].retracting = bool(on)
 
     def tick(self, nominal: Array, readings: Mapping[str, ArmInput | None],
              t_s: float) -> tuple[SafeCommand, PairReport]:

@@ -6,12 +6,10 @@ r"""The mid-level optimizer: joint velocities from a desired body twist, as a QP
 
 - ``lb, ub``: the joint speed limits, and the joint position limits reached no faster than the
   servo can stop (:math:`|\dot q| \le \sqrt{2 a (q_{lim} - q)}`) and never passed within a tick.
-- ``G, h`` (barrier mode): the sclera-force barrier. The force the tool applies to the sclera
-  changes with the lateral velocity of the shaft at the port, :math:`\dot F \approx \hat k\,P_d J
-  \dot q + \dot F_{ext}` with :math:`P_d = [[1,0,0,0,-d,0],[0,1,0,d,0,0]]` (d: insertion depth,
-  {B} at the tip) and :math:`\dot F_{ext}` what the eye's own motion (the other arm) adds. The
-  predicted force after one tick must stay inside a polygon around the current force direction
-  whose vertices lie within ``limit``.
+- ``G, h`` (barrier mode): the guards of :mod:`sherlearn.safety.guards` (sclera force robust
+  over a plant set, retina, tip force, insertion range). The sclera force changes with the
+  lateral velocity of the shaft at the port, :math:`v = P_d J \dot q` with
+  :math:`P_d = [[1,0,0,0,-d,0],[0,1,0,d,0,0]]` (d: insertion depth, {B} at the tip).
 
 :func:`build_joint_qp` makes the matrices (tests inspect them); :func:`solve_joint_qp` solves.
 """
@@ -28,11 +26,6 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-BARRIER_HALF_ANGLE_RAD = math.radians(20.0)
-"""The barrier cuts the force plane along the current direction and +-20 deg around it; the
-polygon's vertices then lie at limit / cos(20 deg) from the origin, so the cut limit is
-``limit * cos(20 deg)``."""
-
 
 class JointQP(NamedTuple):
     """One arm's QP in qpsolvers' form (P, q, G, h, lb, ub); G and h may be empty."""
@@ -47,17 +40,6 @@ class JointQP(NamedTuple):
     @property
     def barrier_rows(self) -> int:
         return int(self.G.shape[0])
-
-
-class BarrierInput(NamedTuple):
-    """What the barrier needs for one arm, all in {B} and SI units."""
-
-    force_n: Array  # (2,) current sclera force
-    disturbance_nps: Array  # (2,) force rate not explained by the arm's own motion
-    stiffness_npm: float  # k_hat, lateral stiffness at the port
-    depth_m: float  # insertion depth (port to tip)
-    limit_n: float  # predicted |F| must stay below this
-    engage_n: float  # the barrier is added once |F| exceeds this
 
 
 def joint_bounds(
@@ -82,25 +64,8 @@ def port_map(depth_m: float) -> Array:
     return np.array([[1.0, 0.0, 0.0, 0.0, -depth_m, 0.0], [0.0, 1.0, 0.0, depth_m, 0.0, 0.0]])
 
 
-def barrier_rows(jac: Array, b: BarrierInput, dt: float) -> tuple[Array, Array]:
-    """Rows G q_dot <= h of the sclera-force barrier (empty below the engage level)."""
-    f = b.force_n
-    mag = math.hypot(f[0], f[1])
-    if mag < b.engage_n:
-        return np.zeros((0, jac.shape[1])), np.zeros(0)
-    base = math.atan2(f[1], f[0])
-    sens = (b.stiffness_npm * dt) * (port_map(b.depth_m) @ jac)  # (2, 5) dF per q_dot
-    f_free = f + b.disturbance_nps * dt
-    angles = base + _OFFSETS
-    normals = np.column_stack((np.cos(angles), np.sin(angles)))  # current dir, -a, +a
-    cut = b.limit_n * COS_HALF
-    return normals @ sens, cut - normals @ f_free
-
-
-_OFFSETS = np.array([0.0, -BARRIER_HALF_ANGLE_RAD, BARRIER_HALF_ANGLE_RAD])
-COS_HALF = math.cos(BARRIER_HALF_ANGLE_RAD)
 NO_LOWER = -1e30
-"""daqp's lower bound for a one-sided row (the barrier rows: G q_dot <= h)."""
+"""daqp's lower bound for a one-sided row (the guard rows: G q_dot <= h)."""
 
 
 def build_joint_qp(

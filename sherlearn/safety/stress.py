@@ -8,6 +8,19 @@ Scenarios (each a generator of nominal 12-D twists, one per tick):
 - ``nan_bursts``: ``random`` with bursts of NaN (5 ticks, ~10 % of the time);
 - ``shove``: the left arm shoves the eye (lateral and pitch at full speed) while the right pushes.
 
+Streams designed to defeat a one-tick barrier (:data:`HOSTILE`):
+
+- ``two_arm``: each arm holds its own random full-speed lateral + angular push, re-drawn every
+  0.5-2 s independently (the right doing one thing, the left another);
+- ``chatter``: full-speed lateral push whose sign flips every tick, biased outwards (1 tick in
+  3 back), near the limit the damping's jumps alternate;
+- ``lag``: 5 Hz full-speed square wave on the lateral axes (the eye's lag, the port's damping);
+- ``rotation``: angular components only (yaw, pitch, roll), random holds;
+- ``eye_turn``: the left arm turns the eye at full speed while the right pushes against it;
+- ``joint_limits``: every stage driven to a limit while pushing laterally;
+- ``insert``: both tools pushed in along the shaft at the bound (the retina);
+- ``withdraw``: both tools pulled out along the shaft at the bound (the port).
+
 :func:`run_stress` drives the environment's own step (the safety layer in the loop) and returns
 the largest sclera forces (true, from the physics, and as the FBG read them) and joint excursions.
 """
@@ -22,6 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 SCENARIOS = ("random", "push", "oscillate", "nan_bursts", "shove")
+HOSTILE = ("two_arm", "chatter", "lag", "rotation", "eye_turn", "joint_limits", "insert",
+           "withdraw")
 
 Array = NDArray[np.float64]
 
@@ -66,7 +81,66 @@ def scenario(name: str, rng: np.random.Generator, dt: float) -> Callable[[int], 
         a[1] = b[1]  # right pushes along y_B
         a[6], a[10] = b[6], b[10]  # left shoves along x_B and pitches
         return lambda k: a
-    raise ValueError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
+    return _hostile(name, rng, dt, b)
+
+
+def _holds(rng: np.random.Generator, dt: float, draw: Callable[[], Array]) -> Callable[[int], Array]:
+    """Piecewise-constant commands, each held 0.5-2 s."""
+    until = [-1]
+    held: list[Array] = [np.zeros(12)]
+
+    def gen(k: int) -> Array:
+        if k >= until[0]:
+            held[0] = draw()
+            until[0] = k + int(rng.uniform(0.5, 2.0) / dt)
+        return held[0]
+    return gen
+
+
+def _hostile(name: str, rng: np.random.Generator, dt: float, b: Array) -> Callable[[int], Array]:
+    lat = np.array([0, 1, 6, 7])
+    if name == "two_arm":
+        def draw() -> Array:
+            a = np.zeros(12)
+            a[[0, 1, 3, 4, 6, 7, 9, 10]] = b[[0, 1, 3, 4, 6, 7, 9, 10]] * rng.choice(
+                [-1.0, 0.0, 1.0], size=8)
+            return a
+        return _holds(rng, dt, draw)
+    if name == "chatter":
+        d = rng.choice([-1.0, 1.0], size=4)
+
+        def chat(k: int) -> Array:
+            a = np.zeros(12)
+            a[lat] = b[lat] * d * (-1.0 if k % 3 == 2 else 1.0)
+            return a
+        return chat
+    if name == "lag":
+        def square(k: int) -> Array:
+            a = np.zeros(12)
+            a[lat] = b[lat] * (1.0 if (k * dt * 5.0) % 1.0 < 0.5 else -1.0)
+            return a
+        return square
+    if name == "rotation":
+        def rot() -> Array:
+            a = np.zeros(12)
+            a[[3, 4, 5, 9, 10, 11]] = b[[3, 4, 5, 9, 10, 11]] * rng.choice([-1.0, 1.0], size=6)
+            return a
+        return _holds(rng, dt, rot)
+    if name == "eye_turn":
+        a = np.zeros(12)
+        a[0], a[6], a[9] = b[0], b[6], b[9]  # left pushes along x_B and rolls the eye about it
+        return lambda k: a
+    if name == "joint_limits":
+        sign = rng.choice([-1.0, 1.0], size=12)
+        a = b * sign
+        a[[2, 8]] = 0.0  # lateral and angular at the bound, no insertion
+        return lambda k: a
+    if name in ("insert", "withdraw"):
+        a = np.zeros(12)
+        a[2] = a[8] = b[2] * (1.0 if name == "insert" else -1.0)
+        return lambda k: a
+    raise ValueError(f"unknown scenario {name!r}; choose from "
+                     f"{', '.join(SCENARIOS + HOSTILE)}")
 
 
 @dataclass
@@ -123,3 +197,107 @@ def run_stress(
     res.pct_over_120 = {a: 100.0 * over[a] / max(res.ticks, 1) for a in over}
     res.joint_excess = max(res.joint_excess, 0.0)
     return res
+
+
+@dataclass
+class PlantStress:
+    """Extremes of one plant under hostile streams (per arm; SI units)."""
+
+    ticks: int = 0
+    max_true_n: dict[str, float] = field(default_factory=lambda: {"right": 0.0, "left": 0.0})
+    max_read_n: dict[str, float] = field(default_factory=lambda: {"right": 0.0, "left": 0.0})
+    over_true: dict[str, int] = field(default_factory=lambda: {"right": 0, "left": 0})
+    over_read: dict[str, int] = field(default_factory=lambda: {"right": 0, "left": 0})
+    min_retina_gap_m: dict[str, float] = field(
+        default_factory=lambda: {"right": math.inf, "left": math.inf})
+    max_tip_force_n: dict[str, float] = field(default_factory=lambda: {"right": 0.0, "left": 0.0})
+    depth_range_m: dict[str, list[float]] = field(
+        default_factory=lambda: {"right": [math.inf, -math.inf], "left": [math.inf, -math.inf]})
+    joint_excess: float = 0.0
+    faults: dict[str, int] = field(default_factory=dict)
+    guards: dict[str, int] = field(default_factory=dict)
+    worst: str = ""
+
+
+def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenario: int,
+                     seed: int = 0, mode: str = "barrier", reset_every: int = 1000,
+                     limit_n: float = 0.120) -> PlantStress:
+    """The named streams through ``VesselFollowingEnv(params=params, safety=mode)``; the true
+    sclera force (physics), its FBG reading, the tip's gap to the retina and the tip force
+    (physics), each tool's insertion, joint excursions, faults and guards."""
+    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.params import ROBOTS
+    from sherlearn.safety.guards import GUARD_NAMES
+
+    env = VesselFollowingEnv(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
+    sim = env.sim
+    eye = sim.params.eye
+    res = PlantStress()
+    q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for name in scenarios:
+        gen = None
+        for k in range(ticks_per_scenario):
+            if k % reset_every == 0:
+                env.reset(seed=int(rng.integers(0, 2**31 - 1)))
+                gen = scenario(name, rng, env.params.sim.control_dt_s)
+            assert gen is not None
+            obs, _, _, _, info = env.step(gen(k).astype(np.float32))
+            res.ticks += 1
+            centre = sim.data.xpos[sim.eye_body]
+            for i, arm in enumerate(("right", "left")):
+                true = float(np.linalg.norm(info["true_sclera_force"][arm]))
+                read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2]))
+                res.max_true_n[arm] = max(res.max_true_n[arm], true)
+                res.max_read_n[arm] = max(res.max_read_n[arm], read)
+                res.over_true[arm] += true > limit_n
+                res.over_read[arm] += read > limit_n
+                if true > worst:
+                    worst, res.worst = true, f"{name} ({arm})"
+                a = sim.arms[arm]
+                tip = sim.data.site_xpos[a.tip_site]
+                gap = eye.retina_radius_m - float(np.linalg.norm(tip - centre)) - eye.tip_radius_m
+                res.min_retina_gap_m[arm] = min(res.min_retina_gap_m[arm], gap)
+                res.max_tip_force_n[arm] = max(res.max_tip_force_n[arm],
+                                               float(np.linalg.norm(sim.tip_force_world(arm))))
+                depth = float(sim.data.qpos[a.ins_q])
+                rng_d = res.depth_range_m[arm]
+                rng_d[0], rng_d[1] = min(rng_d[0], depth), max(rng_d[1], depth)
+                q = sim.reading(arm).q
+                res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
+                                       float(np.max(q_min - q)))
+                rep = info["safety"][arm]
+                if rep.fault:
+                    res.faults[rep.fault.name] = res.faults.get(rep.fault.name, 0) + 1
+                for j, gname in enumerate(GUARD_NAMES):
+                    if rep.guards >> j & 1:
+                        res.guards[gname] = res.guards.get(gname, 0) + 1
+    res.joint_excess = max(res.joint_excess, 0.0)
+    return res
+
+
+def sample_plant(rng: np.random.Generator) -> tuple[object, dict[str, float]]:
+    """One plant drawn over the safety guards' stated set (sherlearn.safety.guards.PlantSet):
+    port stiffness log-uniform in 30-400 N/m, port damping 0-1 N s/m, the orbit's stiffness and
+    damping x0.5-x2 (log-uniform), FBG bias s.d. 0-0.5 mN. Returns (AllParams, the draw)."""
+    from dataclasses import replace
+
+    from sherlearn.params import AllParams
+
+    base = AllParams()
+    draw = {
+        "port_stiffness_npm": float(math.exp(rng.uniform(math.log(30.0), math.log(400.0)))),
+        "port_damping_nspm": float(rng.uniform(0.0, 1.0)),
+        "orbit_stiffness_x": float(math.exp(rng.uniform(math.log(0.5), math.log(2.0)))),
+        "orbit_damping_x": float(math.exp(rng.uniform(math.log(0.5), math.log(2.0)))),
+        "fbg_bias_sd_n": float(rng.uniform(0.0, 0.5e-3)),
+    }
+    eye = replace(base.eye, port_stiffness_npm=draw["port_stiffness_npm"],
+                  port_damping_nspm=draw["port_damping_nspm"],
+                  orbital_stiffness_nm_per_rad=base.eye.orbital_stiffness_nm_per_rad
+                  * draw["orbit_stiffness_x"],
+                  orbital_damping_nms_per_rad=base.eye.orbital_damping_nms_per_rad
+                  * draw["orbit_damping_x"])
+    sensors = replace(base.sensors, bias_sd_n=draw["fbg_bias_sd_n"])
+    return AllParams(eye=eye, sensors=sensors, sim=base.sim), draw
