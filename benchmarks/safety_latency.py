@@ -35,6 +35,8 @@ class Reading:
     insertion_depth: float
     force_stamp_s: float
     joint_stamp_s: float
+    tip_pose: np.ndarray
+    tip_force: np.ndarray
 
 
 def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], float]]:
@@ -48,7 +50,8 @@ def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], f
     while True:
         r = {a: env.sim.reading(a) for a in ("right", "left")}
         readings = {a: Reading(x.q.copy(), x.sclera_force.copy(), x.insertion_depth,
-                               x.force_stamp_s, x.joint_stamp_s) for a, x in r.items()}
+                               x.force_stamp_s, x.joint_stamp_s, x.tip_pose.copy(),
+                               x.tip_force.copy()) for a, x in r.items()}
         act = pol(obs)
         out.append((act.astype(float), readings, env.sim.time_s))
         obs, _, term, trunc, _ = env.step(act)
