@@ -2,7 +2,9 @@
 after each kill plain ``LeRobotDataset`` must load every saved episode, contiguous.
 
 The sweep is tests/test_record_kill.py's :func:`sweep` (22 kills in CI), here with more kills:
-how the kills are drawn and what is checked is said there.
+how the kills are drawn and what is checked is said there. 2026-12-15, 2-core shared VM, load
+4.1: 100 kills in 595 s, 86 inside saves (52 in lerobot's staged writes, 34 in the publish), 6
+between saves, 8 at startup/resume; 15 left an uncommitted episode's files; every load OK.
 
     .venv/bin/python benchmarks/record_kill_sweep.py [--kills 100] [--seed 1]
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
@@ -37,8 +40,9 @@ def main() -> int:
     print(f"# {machine()}; {time.perf_counter() - t0:.0f} s")
     print(summary(kills))
     steps: dict[str, int] = {}
-    for k in kills:
-        steps[k.step or "(none)"] = steps.get(k.step or "(none)", 0) + 1
+    for k in kills:  # file and episode numbers as N
+        step = re.sub(r"\d+", "N", k.step) or "(none)"
+        steps[step] = steps.get(step, 0) + 1
     for step, n in sorted(steps.items(), key=lambda kv: -kv[1]):
         print(f"  {n:4d}  killed at/after: {step}")
     return 0

@@ -177,9 +177,11 @@ def test_a_save_stopped_at_any_step_loads_and_resumes(tmp_path: Path,
     assert steps.index("replace meta/info.json") == len(steps) - 2  # info.json: last rename
     assert {"write meta/tasks.parquet", "write data/chunk-000/file-001.parquet",
             "write meta/episodes/chunk-000/file-001.parquet", "sidecar written"} <= set(steps)
+    base = tmp_path / "base"
+    write(base, [6, 8])
     for k, step in enumerate(steps):
         root = tmp_path / f"stop{k}"
-        write(root, [6, 8])
+        shutil.copytree(base, root)
         w = EpisodeWriter.resume(root, REPO)
         for fr in frames(7, seed=3):
             w.add_frame(fr, "a new task")
@@ -198,6 +200,9 @@ def test_a_save_stopped_at_any_step_loads_and_resumes(tmp_path: Path,
         ds = plain(root)
         assert ds.num_episodes == committed, step  # type: ignore[attr-defined]
         assert len(ds) == 14 + 7 * (committed == 3)  # type: ignore[arg-type]
+        ours = load_dataset(root)  # no damage; the uncommitted episode's rows left out
+        assert ours.num_episodes == committed and len(ours.hf_dataset) == len(ds), step
+        assert sorted(read_conditions(root)) == list(range(committed)), step
         published = k > steps.index("publish")  # the sidecar names the new state
         w2 = EpisodeWriter.resume(root, REPO)
         assert w2.num_episodes == (3 if published else 2), step

@@ -499,8 +499,10 @@ class EpisodeWriter:
                prefetch: bool = False) -> EpisodeWriter:
         """Append to the dataset at ``root``, after checking fps, features and robot type.
 
-        A dataset interrupted while saving is first rolled back to its last commit
-        (:func:`recover`; what was rolled back is in :attr:`recovered`).
+        A damaged dataset (a truncated or missing file, an info.json that is not the one
+        saved) is refused before anything is written, with a message naming
+        ``sherlearn repair``. A save killed before its commit point is completed first
+        (:func:`~sherlearn.record.staging.settle`; what was done is in :attr:`recovered`).
         """
         root = Path(root)
         if not root.exists():
