@@ -233,8 +233,9 @@ def test_standin_without_master_exits_2_with_one_line(tmp_path: Path) -> None:
 
 
 def test_every_reading_the_client_uses_has_an_age() -> None:
-    """joint_stamp_s is the older of the joints' and the pose's stamps; the pose is a watched
-    channel when a pose topic is configured, and left out (forward kinematics) when not."""
+    """joint_stamp_s is the older of the joints' and the pose's stamps; the pose and the tip
+    force are watched channels when their topics are configured, and left out (forward
+    kinematics; NaN tip force) when not."""
     from dataclasses import replace
 
     from sherlearn.kinematics import SherKinematics
@@ -249,9 +250,10 @@ def test_every_reading_the_client_uses_has_an_age() -> None:
                               "pose": (0.7, np.eye(4))}, "left": {}}
     r = pair._reading("right")
     assert (r.joint_stamp_s, r.force_stamp_s) == (0.7, 0.9)
-    assert RosPair._channels(pair.config.topics["right"]) == ("joints", "sclera_force", "pose")
+    assert RosPair._channels(pair.config.topics["right"]) == ("joints", "sclera_force", "pose",
+                                                               "tip_force")
     assert pair._reading("left").joint_stamp_s == -np.inf  # nothing yet: stale
-    no_pose = replace(pair.config.topics["right"], pose="")
+    no_pose = replace(pair.config.topics["right"], pose="", tip_force="")
     pair.config = replace(pair.config, topics={"right": no_pose, "left": no_pose})
     r = pair._reading("right")
     assert r.joint_stamp_s == 1.0

@@ -19,9 +19,11 @@ angular in rad/s, by default in {B} (``ArmTopics.command_frame``), signed with t
 robot side shares (:mod:`sherlearn.ros.auth`; zeros too, or the robot would ignore them): the
 client never publishes on the robots' plain topics, which the robot side does not obey.
 
-Ages: every reading the safety layer uses (joints, sclera force, and the pose when a pose topic
-is configured) is stamped on arrival on this process's monotonic clock; ``joint_stamp_s`` is the
-older of the joints' and the pose's stamps. A stall does not restart any age.
+Ages: every reading the safety layer uses (joints, sclera force, and the pose and tip force when
+their topics are configured) is stamped on arrival on this process's monotonic clock and watched
+(``stale_after_s``); ``joint_stamp_s`` is the older of the joints' and the pose's stamps, which
+the safety layer holds to its own 50 ms. The tip force has no stamp in ArmReading, so it is held
+to the watchdog's 100 ms only. A stall does not restart any age.
 
 Stop bound: no non-zero command leaves ``apply`` once a required reading is older than
 ``stale_after_s`` (100 ms; checked just before publishing), and the watchdog publishes zero on
@@ -124,8 +126,9 @@ class RosPair:
 
     @staticmethod
     def _channels(t: ArmTopics) -> tuple[str, ...]:
-        """The readings that must stay fresh: joints, sclera force, and the pose if used."""
-        return (*REQUIRED, "pose") if t.pose else REQUIRED
+        """The readings that must stay fresh: joints and sclera force, and the pose and the tip
+        force where their topics are set (the safety layer's guards read both)."""
+        return (*REQUIRED, *(ch for ch in ("pose", "tip_force") if getattr(t, ch)))
 
     def _connect_arm(self, arm: str, t: ArmTopics) -> None:
         rospy = self._rospy
@@ -174,8 +177,10 @@ class RosPair:
 
     def _on_tip(self, msg: Any, arm: str) -> None:
         topics = self.config.topics[arm]
-        self._latest[arm]["tip_force"] = (self._now(),
-                                          msgs.split_tip(msgs.read_force(msg, topics), topics))
+        f = msgs.split_tip(msgs.read_force(msg, topics), topics)
+        t = self._now()
+        self._latest[arm]["tip_force"] = (t, f)
+        self.watchdog.feed(f"{arm}/tip_force", t)
 
     def _on_task(self, msg: Any) -> None:
         try:
@@ -308,7 +313,8 @@ class RosPair:
             pose = self.kin[arm].forward(q)  # no pose topic: forward kinematics, Eq. (1)
         else:
             pose = np.full((4, 4), math.nan)
-        tip = latest.get("tip_force", (0.0, nan3))[1]
+        tip = latest.get("tip_force", (-math.inf, nan3))[1]  # aged by the watchdog (no stamp
+        # in ArmReading: force_stamp_s is the sclera force's, whose changes the guards time)
         return ArmReading(q, qd, pose, f, tip, depth, ft, jt)
 
     def apply(self, command: SafeCommand) -> None:

@@ -123,8 +123,8 @@ class RosPairConfig:
     Attributes:
         master_uri: the ROS master; default ``$ROS_MASTER_URI`` or http://127.0.0.1:11311.
         control_dt_s: command period (100 Hz: the SHER command loop, DESIGN.md section 3).
-        stale_after_s: watchdog bound: an arm whose joints, sclera force or pose (when a pose
-            topic is set) are older than this stops the pair (zero velocity published, the episode fails). The safety layer
+        stale_after_s: watchdog bound: an arm whose joints, sclera force, pose or tip force
+            (the last two when their topics are set) are older than this stops the pair (zero velocity published, the episode fails). The safety layer
             itself stops an arm whose force is 50 ms old; this bound is the last line.
             Default 0.10 s, or ``$SHERLEARN_ROS_STALE_AFTER_S`` (a loaded shared machine
             running the stand-in can stall its node for more than 100 ms).
