@@ -246,3 +246,19 @@ def test_repair_with_no_intact_episode_leaves_an_empty_dataset_to_resume(
     write(root, [7], resume=True)
     contiguous(root, 1)
     assert read_conditions(root)[0] == {"seed": 0, "mode": "bmat"}
+
+
+def test_resume_removes_lerobots_temporary_folders(four: Path, tmp_path: Path) -> None:
+    """Staged camera frames and video folders of an episode a kill cut off: removed on resume
+    (lerobot would encode leftover frames into the next episode's video)."""
+    root = tmp_path / "ds"
+    shutil.copytree(four, root)
+    frame = root / "images/observation.images.microscope/episode-000004/frame-000000.png"
+    frame.parent.mkdir(parents=True)
+    frame.write_bytes(b"png")
+    (root / "tmpk1ll3d").mkdir()
+    assert load_dataset(root).num_episodes == 4  # no damage: nothing a load reads
+    w = EpisodeWriter.resume(root, REPO)
+    assert not (root / "images").exists() and not (root / "tmpk1ll3d").exists()
+    assert [line.split()[1] for line in w.recovered] == ["images/", "tmpk1ll3d/"]
+    w.finalize()

@@ -395,8 +395,9 @@ def inspect(root: Path, side: Mapping[str, Any] | None) -> DatasetState:
 
 
 def settle(root: Path, side: Mapping[str, Any] | None, state: DatasetState) -> list[str]:
-    """Complete an interrupted save (rename its staged files in, info.json last) and remove
-    staged files no commit names. Only for a dataset without damage. Returns what was done."""
+    """Complete an interrupted save (rename its staged files in, info.json last); remove
+    staged files no commit names and lerobot's temporary folders (``images/``, ``tmp*/``).
+    Only for a dataset without damage. Returns what was done."""
     root = Path(root)
     done = []
     stage = root / STAGE
@@ -419,4 +420,10 @@ def settle(root: Path, side: Mapping[str, Any] | None, state: DatasetState) -> l
         shutil.rmtree(stage)
         if not done:
             done.append(f"removed {STAGE}/ (files of a save killed before they were used)")
+    # lerobot's temporary files of an episode a kill cut off (staged camera frames, video
+    # encoding folders); left, the next episode's video would pick up its frames
+    for d in [root / "images", *sorted(root.glob("tmp*"))]:
+        if d.is_dir():
+            shutil.rmtree(d)
+            done.append(f"removed {d.name}/ (lerobot's temporary files of an unsaved episode)")
     return done
