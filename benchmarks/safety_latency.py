@@ -37,6 +37,7 @@ class Reading:
     joint_stamp_s: float
     tip_pose: np.ndarray
     tip_force: np.ndarray
+    tip_stamp_s: float
 
 
 def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], float]]:
@@ -51,7 +52,7 @@ def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], f
         r = {a: env.sim.reading(a) for a in ("right", "left")}
         readings = {a: Reading(x.q.copy(), x.sclera_force.copy(), x.insertion_depth,
                                x.force_stamp_s, x.joint_stamp_s, x.tip_pose.copy(),
-                               x.tip_force.copy()) for a, x in r.items()}
+                               x.tip_force.copy(), x.tip_stamp_s) for a, x in r.items()}
         act = pol(obs)
         out.append((act.astype(float), readings, env.sim.time_s))
         obs, _, term, trunc, _ = env.step(act)

@@ -20,6 +20,7 @@ class Reading:
     insertion_depth: float = 0.012
     force_stamp_s: float = 0.0
     joint_stamp_s: float = 0.0
+    tip_stamp_s: float = 0.0
     tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
     tip_pose: np.ndarray = field(default_factory=lambda: KIN.forward(np.zeros(5)))
 

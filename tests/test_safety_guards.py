@@ -36,6 +36,10 @@ class Reading:
     tip_pose: np.ndarray
     tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    @property
+    def tip_stamp_s(self) -> float:  # the tip force comes with the sclera force's FBG update
+        return self.force_stamp_s
+
 
 def unit(draw, n: int) -> np.ndarray:
     v = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(n)])
@@ -172,6 +176,25 @@ def test_tip_force_after_a_tick_stays_under_the_limit(force_mag, kc, q) -> None:
         if force_mag <= cfg.tip_cut_n:
             assert nxt <= cfg.tip_force_limit_n
         assert "tip_force" in rep.guard_names
+
+
+def test_an_old_tip_force_is_no_tip_force() -> None:
+    """A contact reading older than the stale bound is not trusted: the speed cap holds even
+    far from the retina, and the tip-force rows (which need the reading) are not built."""
+    q = np.zeros(5)
+    arm = ArmSafety(ROBOT, SafetyConfig(mode=SafetyMode.BARRIER, guards=_far_from_retina(q)), DT)
+
+    class Old(Reading):
+        @property
+        def tip_stamp_s(self) -> float:
+            return -1.0
+
+    fast = np.r_[0.012, 0.0, 0.0, 0.0, 0.0, 0.0]
+    qd, rep = arm.step(fast, Old(q, np.zeros(2), 0.012, 0.0, 0.0, KIN.forward(q)), 0.0)
+    assert rep.fault is Fault.OK and "near_retina_speed" in rep.guard_names
+    assert np.linalg.norm(KIN.body_jacobian(q)[:3] @ qd) <= GuardConfig().near_speed_mps() + 1e-9
+    qd, rep = arm.step(fast, Reading(q, np.zeros(2), 0.012, 0.01, 0.01, KIN.forward(q)), 0.01)
+    assert rep.fault is Fault.OK and "near_retina_speed" not in rep.guard_names  # fresh: no cap
 
 
 @pytest.mark.parametrize("big", [1e30, 1e308, 5.0])

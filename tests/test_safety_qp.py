@@ -24,6 +24,7 @@ class Reading:
     insertion_depth: float
     force_stamp_s: float
     joint_stamp_s: float = 0.0
+    tip_stamp_s: float = 0.0
     tip_pose: np.ndarray = None  # type: ignore[assignment]
     tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
 

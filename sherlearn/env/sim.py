@@ -56,6 +56,8 @@ class ArmReading:
         force_stamp_s: time of the FBG update the forces come from.
         joint_stamp_s: time the joint positions (and the pose from them) were read, on the
             same clock (the control clock of the backend; a monotonic one on ROS).
+        tip_stamp_s: time of the tip-force reading (the FBG update in simulation; its own topic
+            on ROS). An old one makes the safety layer treat the tip force as unknown.
     """
 
     q: Array
@@ -66,6 +68,7 @@ class ArmReading:
     insertion_depth: float
     force_stamp_s: float
     joint_stamp_s: float
+    tip_stamp_s: float
 
 
 @dataclass(frozen=True)
@@ -259,12 +262,12 @@ class SimPair:
                                   sp.resolution_n)
                 depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
                 self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp,
-                                                self.time_s)
+                                                self.time_s, stamp)
             else:
                 old = self._reading[arm]
                 self._reading[arm] = ArmReading(q, qd, pose, old.sclera_force, old.tip_force,
                                                 old.insertion_depth, old.force_stamp_s,
-                                                self.time_s)
+                                                self.time_s, old.tip_stamp_s)
         self._stamp = max(self._stamp, stamp)
 
     def tip_force_world(self, arm: str) -> Array:

@@ -313,9 +313,8 @@ class RosPair:
             pose = self.kin[arm].forward(q)  # no pose topic: forward kinematics, Eq. (1)
         else:
             pose = np.full((4, 4), math.nan)
-        tip = latest.get("tip_force", (-math.inf, nan3))[1]  # aged by the watchdog (no stamp
-        # in ArmReading: force_stamp_s is the sclera force's, whose changes the guards time)
-        return ArmReading(q, qd, pose, f, tip, depth, ft, jt)
+        tt, tip = latest.get("tip_force", (-math.inf, nan3))
+        return ArmReading(q, qd, pose, f, tip, depth, ft, jt, tt)
 
     def apply(self, command: SafeCommand) -> None:
         """Publish the safety layer's command as body twists (see the module docstring)."""

@@ -39,6 +39,8 @@ SOFT = 8
 """daqp's sense flag of a soft constraint."""
 _ZERO2 = np.zeros(2)
 _ZERO2.flags.writeable = False  # shared by reports: nobody may write into it
+_UNKNOWN3 = np.full(3, math.nan)
+_UNKNOWN3.flags.writeable = False
 
 
 class SafetyMode(enum.StrEnum):
@@ -84,6 +86,8 @@ class ArmInput(Protocol):
     def force_stamp_s(self) -> float: ...
     @property
     def joint_stamp_s(self) -> float: ...
+    @property
+    def tip_stamp_s(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -270,7 +274,7 @@ class ArmSafety:
         sc[kernel.S_DEPTH] = depth
         sc[kernel.S_RETRACT] = float(self.retracting)
         if sc[kernel.S_GUARDS]:
-            self._guard_state(fx, fy, float(reading.force_stamp_s), reading)
+            self._guard_state(fx, fy, float(reading.force_stamp_s), reading, t_s)
         rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.state, b.jac,
                               b.P, b.c, b.G, b.upper, b.lower, b.groups)
         res = self._solve(rows) if rows >= 0 else QPResult(None, "infeasible")
@@ -320,7 +324,8 @@ class ArmSafety:
                     f"(bounds {self._max_lin:g} m/s, {self._max_ang:g} rad/s)")
         return ""
 
-    def _guard_state(self, fx: float, fy: float, stamp: float, reading: ArmInput) -> None:
+    def _guard_state(self, fx: float, fy: float, stamp: float, reading: ArmInput,
+                     t_s: float) -> None:
         """The guards' inputs (sherlearn.safety.guards.GuardInput) into the state vector: the
         force's measured change per tick (from the last two readings' stamps; a reading
         without a new stamp keeps the last change), the last two port rates, the tip."""
@@ -339,7 +344,10 @@ class ArmSafety:
         pose = np.asarray(reading.tip_pose, dtype=float)
         g[kernel.G_TIP_POS:kernel.G_TIP_POS + 3] = pose[:3, 3]
         g[kernel.G_TIP_ROT:kernel.G_TIP_ROT + 9] = pose[:3, :3].ravel()
-        g[kernel.G_TIP_FORCE:kernel.G_TIP_FORCE + 3] = np.asarray(reading.tip_force, dtype=float)
+        tip = np.asarray(reading.tip_force, dtype=float)
+        if not t_s - reading.tip_stamp_s <= self.config.stale_after_s:
+            tip = _UNKNOWN3  # an old tip force is no tip force: the speed cap holds everywhere
+        g[kernel.G_TIP_FORCE:kernel.G_TIP_FORCE + 3] = tip
 
 
 @dataclass(frozen=True)
