@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Set up everything sherlearn needs on a fresh machine, idempotently:
 # a Python 3.12 virtual environment in .venv with sherlearn and its dev tools installed.
-# Then Debian's ROS 1 for the real-robot path (scripts/ros_setup.sh) and Chromium for the HTML
-# report test (scripts/browser_setup.sh); each can be skipped, see those scripts.
+# Then Debian's ROS 1 for the real-robot path (scripts/ros_setup.sh), Chromium for the HTML
+# report test (scripts/browser_setup.sh), FFmpeg's libraries for torchcodec, lerobot's default
+# video decoder (scripts/ffmpeg_setup.sh), and Xvfb for the viewer-window test
+# (scripts/xvfb_setup.sh); each can be skipped, see those scripts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 find_python() {
@@ -33,3 +35,5 @@ if [ -f scripts/ros_setup.sh ]; then
   bash scripts/ros_setup.sh
 fi
 bash scripts/browser_setup.sh
+bash scripts/ffmpeg_setup.sh
+bash scripts/xvfb_setup.sh
