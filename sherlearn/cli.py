@@ -11,7 +11,7 @@ import argparse
 import importlib
 import os
 import sys
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from sherlearn.errors import SherlearnError
 
@@ -39,6 +39,11 @@ class Parser(argparse.ArgumentParser):
 
     commands: dict[str, argparse.ArgumentParser]
     """The subcommands' parsers, by name (set by :func:`build_parser`)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # no abbreviations: `--key SECRET` must not be read as `--key-file SECRET` (and echoed)
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {one_line(message)} (see `{self.prog} --help`)\n")

@@ -428,3 +428,11 @@ def test_an_os_error_is_one_line(workspace: Path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(sherlearn.report, "report_from_paths", refuse)
     line = assert_refused(workspace, ["report", "logs", "--output", "new/rep"], "new/rep/report.md")
     assert "Permission denied" in line
+
+
+def test_flags_are_never_abbreviated(workspace: Path) -> None:
+    """`--key SECRET` is not read as `--key-file SECRET`: an abbreviated flag is an unknown
+    flag (argparse's allow_abbrev off for every parser)."""
+    assert_refused(workspace, ["teleop", "--key", "0123456789abcdef0123"], "unrecognized")
+    assert_refused(workspace, ["train", "--datas", "x", "--policy", "bc", "--output", "o"],
+                   "unrecognized")

@@ -8,7 +8,8 @@ spacemouse     3Dconnexion SpaceMouse                              ``pip install
 gamepad        SDL gamepad                                         ``pip install pygame``
 phantom        PHANTOM Omni / Touch                                ``pip install pyopenhaptics``
                                                                    + OpenHaptics driver
-network        a device on another computer, UDP JSON stream       nothing
+network        a device on another computer, UDP JSON stream,      a shared key (file or
+               HMAC-signed, replay window (devices/network.py)     SHERLEARN_TELEOP_KEY)
 =============  ==================================================  =========================
 
 Heavy or optional packages are imported only when a device opens.
