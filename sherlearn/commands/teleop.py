@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from typing import Any
 
@@ -13,8 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "teleop", help="interactive teleoperation in the MuJoCo viewer with live sclera forces",
         description="Teleoperate the simulated SHER pair (BMAT: device velocity mapped into "
-        "each tool frame and scaled by K, then the safety layer) in the MuJoCo viewer, with "
-        "live sclera forces. Keyboard: Enter engages the right arm, arrows and Page Up/Down "
+        "each tool frame and scaled by K, then the safety layer) in the MuJoCo viewer: the "
+        "microscope's view of the fundus, a side view of the eye and tools, the keys and the "
+        "live sclera forces on screen. Keyboard: Enter engages the right arm, arrows and Page Up/Down "
         "move it, Home/End and Insert/Delete turn it; the keypad does the same for the left "
         "arm (Keypad Enter engages it). --operator runs a simulated surgeon instead of devices.",
     )
@@ -73,6 +75,16 @@ def _devices(args: argparse.Namespace) -> tuple[dict[str, object], object | None
     return devices, shared.get("keyboard")
 
 
+def _key_help(args: argparse.Namespace) -> tuple[str, str]:
+    from sherlearn.teleop.viewer import key_help
+
+    if args.operator:
+        return key_help((), operator=args.operator)
+    arms = {arm: getattr(args, arm) for arm in ("right", "left")}
+    return key_help([a for a, d in arms.items() if d == "keyboard"],
+                    {a: d for a, d in arms.items() if d != "keyboard"})
+
+
 def _network_options(args: argparse.Namespace) -> dict[str, Any]:
     """--listen and the shared key of the network device; ConfigError says what is wrong."""
     from sherlearn.teleop.devices.auth import listener_key, parse_listen
@@ -82,6 +94,8 @@ def _network_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.headless:  # the side view's offscreen context, beside the window's (GLFW)
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported
     from sherlearn.teleop.devices.auth import parse_listen
 
     parse_listen(args.listen)  # a bad --listen or no key: one line, before the scene loads
@@ -135,12 +149,11 @@ def run(args: argparse.Namespace) -> int:
             run_session(env, policy, before_step=before_step, realtime=realtime, seed=args.seed,
                         trials=args.trials, duration_s=args.duration, status=status)
             return 0
-        import mujoco.viewer
+        from sherlearn.teleop.viewer import TeleopViewer
 
         try:
-            viewer = mujoco.viewer.launch_passive(
-                env.sim.model, env.sim.data,
-                key_callback=getattr(keyboard, "on_key", None))
+            viewer = TeleopViewer.open(env.sim.model, env.sim.data, _key_help(args),
+                                       key_callback=getattr(keyboard, "on_key", None))
         except Exception as err:  # noqa: BLE001 - GLFW reports a missing display its own way
             raise DeviceError(f"the MuJoCo viewer could not open a window: {err}") from None
         with viewer:

@@ -3,7 +3,8 @@
 ::
 
     devices / simulated operator -> nominal twist (12,) -> env.step -> safety layer -> sim
-      -> viewer (MuJoCo passive viewer, live sclera forces) or a status line on the terminal
+      -> viewer (teleop.viewer: microscope view, side view, keys, live sclera forces)
+         or a status line on the terminal
 
 The loop keeps real time when a person drives (``realtime=True``); a simulated operator runs as
 fast as the simulation allows.
@@ -66,7 +67,10 @@ def run_session(env: Any, policy: Callable[[Any], Any], *, before_step: Callable
                 trials: int = 1, duration_s: float = float("inf"),
                 status: Callable[[], dict[str, str]] | None = None,
                 print_every_s: float = 1.0, out: Any = None) -> SessionResult:
-    """Run trials until ``trials`` end, ``duration_s`` of sim time pass, or the viewer closes."""
+    """Run trials until ``trials`` end, ``duration_s`` of sim time pass, or the viewer closes.
+
+    ``viewer``: a ``teleop.viewer.TeleopViewer`` (``is_running()``, ``show(labels, values)``).
+    """
     out = sys.stdout if out is None else out
     res = SessionResult()
     dt = env.params.sim.control_dt_s
@@ -86,8 +90,7 @@ def run_session(env: Any, policy: Callable[[Any], Any], *, before_step: Callable
             res.steps += 1
             st = status() if status else None
             if viewer is not None:
-                viewer.set_texts((None, None, *status_text(info, st)))  # locks on its own
-                viewer.sync()
+                viewer.show(*status_text(info, st))
             if info["time_s"] >= next_print:
                 next_print += print_every_s
                 left, right = status_text(info, st)
