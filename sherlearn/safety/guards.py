@@ -145,6 +145,10 @@ class GuardConfig:
     """[V] 25 Ga tool."""
     retina_margin_m: float = 0.0001
     """Gap the guard keeps between the tip's surface and the retina (the task hovers at 0.3 mm)."""
+    tracking_error_m: float = 0.00002
+    """[I] what one tick adds beyond the linear prediction (the arc of the angular joints, the
+    servo's following error): 13 um at most over 20 randomised plants x 10^4 hostile ticks with
+    the margin alone; kept on top of retina_margin_m."""
     near_zone_m: float = 0.001
     """Within this of the retina guard's surface the tip speed is capped (near_speed_mps)."""
     tip_force_limit_n: float = TIP_FORCE_LIMIT_N
@@ -198,7 +202,8 @@ class GuardConfig:
     @property
     def safe_radius_m(self) -> float:
         """Largest distance of the tip's centre from the eye's centre."""
-        return self.retina_radius_m - self.tip_radius_m - self.retina_margin_m
+        return (self.retina_radius_m - self.tip_radius_m - self.retina_margin_m
+                - self.tracking_error_m)
 
     def near_speed_mps(self, dt: float = 0.01) -> float:
         """Tip speed cap near the retina: an unseen contact grows at most this x k_hi x dt."""
