@@ -6,11 +6,26 @@ report share. SI units inside (m, s, N, rad); the unit is part of each element n
 All features are float32 vectors (lerobot's writer takes float32 only). A frame of the dataset
 holds every key of :data:`FEATURES`; the environment's observation holds the
 ``observation.*`` keys.
+
+How lerobot reads them (``lerobot.utils.feature_utils.dataset_to_policy_features``): the key
+``observation.environment_state`` is its ENV input, every other ``observation.*`` key a STATE
+input (ACT and diffusion use only ``observation.state`` of those), ``action`` its ACTION, and
+``safety.*`` nothing. ACT and diffusion refuse a state-only input set without an ENV input, so
+the sclera force is stored twice: under sherlearn's name ``observation.sclera_force`` (what
+sherlearn's trainer, metrics and reports read; datasets from before ``environment_state`` have
+only this one and stay readable) and as :data:`ENV_STATE_KEY`, the same four numbers
+(:attr:`Feature.copy_of`), so that ``lerobot-train --policy.type=act|diffusion`` runs on a
+default recording unchanged.
+
+Keys with dots are lerobot's convention; torch module names cannot hold dots (SB3's
+``MultiInputPolicy``), so :func:`dot_free` gives the names the gymnasium wrapper
+``sherlearn.env.DotFreeKeys`` uses: ``observation.sclera_force`` -> ``observation_sclera_force``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 ARM_AXES = ("x", "y")
 JOINTS = ("x", "y", "z", "yaw", "pitch")
@@ -27,6 +42,7 @@ class Feature:
     names: tuple[str, ...]
     unit: str
     doc: str
+    copy_of: str | None = None  # the same values as this other feature (a name lerobot reads)
 
     @property
     def dim(self) -> int:
@@ -60,6 +76,9 @@ OBSERVATION_FEATURES: tuple[Feature, ...] = (
             "N, N m", "handle force/torque sensor (cooperative mode; zero in teleoperation)"),
     Feature("observation.pedal", ("right_pedal", "left_pedal"), "0..1",
             "foot pedal press (cooperative: lowers the impedance)"),
+    Feature("observation.environment_state", tuple(_per_arm(("Fx", "Fy"))), "N",
+            "lerobot's environment-state input: observation.sclera_force, copied",
+            copy_of="observation.sclera_force"),
 )
 
 ACTION_FEATURE = Feature("action", tuple(_per_arm(TWIST)), "m/s, rad/s",
@@ -89,6 +108,10 @@ FEATURES: tuple[Feature, ...] = OBSERVATION_FEATURES + (ACTION_FEATURE,) + SAFET
 FEATURE_BY_KEY = {f.key: f for f in FEATURES}
 
 
+SCLERA_FORCE_KEY = "observation.sclera_force"
+ENV_STATE_KEY = "observation.environment_state"  # lerobot's OBS_ENV_STATE
+
+
 def lerobot_features() -> dict[str, dict[str, object]]:
     """The ``features`` argument of ``LeRobotDataset.create`` (state only, no images)."""
     return {f.key: f.lerobot() for f in FEATURES}
@@ -96,3 +119,18 @@ def lerobot_features() -> dict[str, dict[str, object]]:
 
 def state_index(name: str) -> int:
     return STATE_NAMES.index(name)
+
+
+def fill_copies(frame: dict[str, Any]) -> dict[str, Any]:
+    """``frame`` with every :attr:`Feature.copy_of` feature set from its source (in place;
+    returned). For frames built feature by feature (importers) rather than by the robot's
+    ``observation_dict``."""
+    for f in FEATURES:
+        if f.copy_of is not None and f.copy_of in frame:
+            frame[f.key] = frame[f.copy_of].copy()
+    return frame
+
+
+def dot_free(key: str) -> str:
+    """``key`` with its dots as underscores (a torch module name; SB3's ``MultiInputPolicy``)."""
+    return key.replace(".", "_")

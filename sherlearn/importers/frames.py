@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
-from sherlearn.features import FEATURE_BY_KEY, FEATURES
+from sherlearn.features import FEATURE_BY_KEY, FEATURES, fill_copies
 
 F32 = np.float32
 
@@ -35,7 +35,7 @@ class Episode:
         return int(next(iter(self.frames.values())).shape[0])
 
     def frame(self, i: int) -> dict[str, NDArray[np.float32]]:
-        return {k: v[i] for k, v in self.frames.items()}
+        return fill_copies({k: v[i] for k, v in self.frames.items()})
 
 
 def blank(n: int) -> dict[str, NDArray[np.float32]]:
