@@ -27,8 +27,9 @@ def test_trains_with_its_own_loss_and_acts_in_the_env(demos: Path, tmp_path: Pat
     assert main(["train", "--dataset", str(demos), "--policy", kind, "--output", str(out),
                  "--steps", str(steps), "--batch-size", "8", "--chunk", str(chunk),
                  "--n-action-steps", "4", "--no-progress"]) == 0
-    cfg = json.loads((out / "config.json").read_text())
+    cfg = json.loads((out / "sherlearn.json").read_text())  # config.json is lerobot's
     assert cfg["kind"] == kind and cfg["model"]["lerobot_type"] == kind
+    assert json.loads((out / "config.json").read_text())["type"] == kind
     log = json.loads((out / "train_log.json").read_text())
     assert np.isfinite(log["last_loss"])
     policy = load_policy(out)

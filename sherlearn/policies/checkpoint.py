@@ -9,6 +9,18 @@ Never pickle: tensors go through safetensors, everything else through JSON, and 
 
 The normalisation lives in the weights file as buffers of :class:`Normalizer`, so a checkpoint
 carries the dataset statistics it was trained with.
+
+lerobot's layout (``act``, ``diffusion``; a module with ``write_lerobot_files``): lerobot's
+``ACTPolicy.from_pretrained(DIR)`` needs ``config.json`` to be *its* config (with ``type``) and
+``model.safetensors`` to hold the policy's weights under its own names, so there::
+
+    config.json, policy_{pre,post}processor*.json / .safetensors   lerobot's (written by lerobot)
+    model.safetensors          the lerobot policy's weights (``policy.*`` without the prefix)
+    normalization.safetensors  the other tensors of the module (``norm.*``)
+    sherlearn.json             what config.json holds in the plain layout; written last
+    training_state.*           as above
+
+Checkpoints of the plain layout (every kind, before lerobot's layout) still load.
 """
 
 from __future__ import annotations
@@ -31,6 +43,9 @@ CONFIG = "config.json"
 WEIGHTS = "model.safetensors"
 STATE = "training_state.safetensors"
 STATE_JSON = "training_state.json"
+SHERLEARN_CONFIG = "sherlearn.json"  # lerobot's layout: our config beside lerobot's config.json
+NORM_WEIGHTS = "normalization.safetensors"  # lerobot's layout: the tensors outside the policy
+POLICY_PREFIX = "policy."
 
 
 class Normalizer(nn.Module):
@@ -90,14 +105,30 @@ def save_checkpoint(folder: str | Path, config: dict[str, Any], module: nn.Modul
     folder.mkdir(parents=True, exist_ok=True)
     full = {"format": FORMAT, "version": VERSION, **config}
     tensors = {k: v.detach().cpu().contiguous() for k, v in module.state_dict().items()}
-    _atomic_write(folder / WEIGHTS, lambda p: save_file(_dedupe(tensors), str(p),
-                                                        metadata={"format": FORMAT}))
+    write_lerobot = getattr(module, "write_lerobot_files", None)
+    if callable(write_lerobot):
+        write_lerobot(folder)
+        policy = {k[len(POLICY_PREFIX):]: v for k, v in tensors.items()
+                  if k.startswith(POLICY_PREFIX)}
+        rest = {k: v for k, v in tensors.items() if not k.startswith(POLICY_PREFIX)}
+        _atomic_write(folder / WEIGHTS, lambda p: save_file(_dedupe(policy), str(p),
+                                                            metadata={"format": "pt"}))
+        _atomic_write(folder / NORM_WEIGHTS, lambda p: save_file(_dedupe(rest), str(p),
+                                                                 metadata={"format": FORMAT}))
+    else:
+        _atomic_write(folder / WEIGHTS, lambda p: save_file(_dedupe(tensors), str(p),
+                                                            metadata={"format": FORMAT}))
     if training_state is not None:
         st_tensors, st_json = training_state
         _atomic_write(folder / STATE, lambda p: save_file(
             {k: v.detach().cpu().contiguous() for k, v in st_tensors.items()}, str(p)))
         _atomic_write(folder / STATE_JSON, lambda p: p.write_text(json.dumps(st_json, indent=1)))
-    _atomic_write(folder / CONFIG, lambda p: p.write_text(json.dumps(full, indent=2)))
+    if callable(write_lerobot):
+        full["layout"] = "lerobot"
+        _atomic_write(folder / SHERLEARN_CONFIG, lambda p: p.write_text(json.dumps(full, indent=2)))
+    else:
+        (folder / SHERLEARN_CONFIG).unlink(missing_ok=True)  # a lerobot-layout one overwritten
+        _atomic_write(folder / CONFIG, lambda p: p.write_text(json.dumps(full, indent=2)))
     return folder
 
 
@@ -113,8 +144,11 @@ def _dedupe(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 def read_config(folder: str | Path) -> dict[str, Any]:
-    """The checkpoint's ``config.json``, checked to be a sherlearn policy checkpoint."""
+    """The checkpoint's config (``config.json``, or ``sherlearn.json`` beside lerobot's
+    ``config.json``), checked to be a sherlearn policy checkpoint."""
     folder = Path(folder)
+    if (folder / SHERLEARN_CONFIG).is_file():
+        return _check_config(folder, folder / SHERLEARN_CONFIG, _read_json(folder / SHERLEARN_CONFIG))
     path = folder / CONFIG
     if not path.is_file():
         raise CheckpointError(f"{folder} is not a policy checkpoint (no {CONFIG}); train one with "
@@ -123,6 +157,14 @@ def read_config(folder: str | Path) -> dict[str, Any]:
         cfg: dict[str, Any] = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise CheckpointError(f"{path} is not valid JSON: {err}") from err
+    return _check_config(folder, path, cfg)
+
+
+def _check_config(folder: Path, path: Path, cfg: Any) -> dict[str, Any]:
+    if isinstance(cfg, dict) and "type" in cfg and "format" not in cfg:
+        raise CheckpointError(f"{path} is lerobot's {cfg['type']!r} policy config with no "
+                              f"sherlearn.json beside it: load it with "
+                              "sherlearn.policies.load_policy (sherlearn eval --policy DIR)")
     if not isinstance(cfg, dict) or cfg.get("format") != FORMAT:
         cfg = cfg if isinstance(cfg, dict) else {}
         raise CheckpointError(f"{path} is not a sherlearn policy checkpoint (format "
@@ -131,22 +173,33 @@ def read_config(folder: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"{path} has format version {cfg['version']}; this sherlearn reads "
                               f"up to {VERSION}: upgrade sherlearn")
     if not (folder / WEIGHTS).is_file():
-        raise CheckpointError(f"{folder} has {CONFIG} but no {WEIGHTS}")
+        raise CheckpointError(f"{folder} has {path.name} but no {WEIGHTS}")
+    if cfg.get("layout") == "lerobot" and not (folder / NORM_WEIGHTS).is_file():
+        raise CheckpointError(f"{folder} has {path.name} but no {NORM_WEIGHTS}")
     return cfg
 
 
 def load_weights(folder: str | Path, module: nn.Module) -> None:
-    """Load ``model.safetensors`` into ``module`` (strict: every tensor must match)."""
-    path = Path(folder) / WEIGHTS
-    try:
-        tensors = load_file(str(path))
-    except Exception as err:
-        raise CheckpointError(f"cannot read {path}: {err}") from err
+    """Load ``model.safetensors`` (and, in lerobot's layout, ``normalization.safetensors``)
+    into ``module`` (strict: every tensor must match)."""
+    folder = Path(folder)
+    path = folder / WEIGHTS
+    lerobot_layout = (folder / SHERLEARN_CONFIG).is_file()
+    tensors = {(POLICY_PREFIX + k if lerobot_layout else k): v for k, v in _load(path).items()}
+    if lerobot_layout:
+        tensors.update(_load(folder / NORM_WEIGHTS))
     result = module.load_state_dict(tensors, strict=False)
     if result.missing_keys or result.unexpected_keys:
         raise CheckpointError(f"{path} does not fit the model its config.json describes: "
                               f"missing {list(result.missing_keys)[:5]}, unexpected "
                               f"{list(result.unexpected_keys)[:5]}")
+
+
+def _load(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        return load_file(str(path))
+    except Exception as err:  # noqa: BLE001 - safetensors raises its own and OSError
+        raise CheckpointError(f"cannot read {path}: {err}") from err
 
 
 def load_training_state(folder: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]] | None:
@@ -199,6 +252,8 @@ def check_resumable(folder: str | Path, kind: str) -> dict[str, Any]:
         raise CheckpointError(f"--resume: {folder} has weights but no training state ({STATE} "
                               f"and {STATE_JSON}); train afresh with --force")
     _check_safetensors(folder / WEIGHTS)
+    if cfg.get("layout") == "lerobot":
+        _check_safetensors(folder / NORM_WEIGHTS)
     _check_safetensors(folder / STATE)
     _read_json(folder / STATE_JSON)
     return cfg

@@ -11,12 +11,21 @@ run time. The normalisation is ours (:class:`~sherlearn.policies.checkpoint.Norm
 dataset's lerobot stats, in the lerobot modes: MEAN_STD for ACT, MIN_MAX for diffusion's state
 and action) so that it is stored in the same safetensors file as every other policy kind.
 Defaults are sized for CPU (dim_model 128, 2 encoder layers, chunk 20 run 10 at a time; diffusion down_dims 64-128-256).
+
+Checkpoints are in lerobot's own layout, so ``ACTPolicy.from_pretrained(DIR)`` /
+``DiffusionPolicy.from_pretrained(DIR)`` load them: ``config.json`` is lerobot's (with its
+``type``), ``model.safetensors`` the policy's weights under lerobot's names, and
+``policy_preprocessor.json`` / ``policy_postprocessor.json`` (+ their state files) lerobot's
+processors holding our normalisation, with statistics chosen so that lerobot's formulas give
+exactly ours (:meth:`LerobotModule.lerobot_stats`). Beside them, sherlearn's ``sherlearn.json``
+and ``normalization.safetensors`` (see :mod:`sherlearn.policies.checkpoint`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -59,7 +68,7 @@ def _lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: di
         inputs[key] = PolicyFeature(type=ftype, shape=tuple(shape))
     outputs = {ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=tuple(shapes[ACTION_KEY]))}
     common = {"input_features": inputs, "output_features": outputs, "device": "cpu",
-              "push_to_hub": False}
+              "push_to_hub": False, "normalization_mapping": _norm_mapping(kind)}
     if kind == "act":
         from lerobot.policies.act.configuration_act import ACTConfig
 
@@ -69,6 +78,16 @@ def _lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: di
     over = dict(overrides)
     over["down_dims"] = tuple(over["down_dims"])
     return DiffusionConfig(**common, **over)
+
+
+def _norm_mapping(kind: str) -> dict[str, Any]:
+    """lerobot's modes per feature type, ENV included (lerobot's own defaults leave the
+    environment state unnormalised; ours normalises the sclera force as the state)."""
+    from lerobot.configs.types import NormalizationMode
+
+    low_dim = NormalizationMode.MEAN_STD if kind == "act" else NormalizationMode.MIN_MAX
+    return {"VISUAL": NormalizationMode.MEAN_STD, "STATE": low_dim, "ENV": low_dim,
+            "ACTION": low_dim}
 
 
 def _policy_class(kind: str) -> Any:
@@ -119,6 +138,38 @@ class LerobotModule(nn.Module):
             if k in out:
                 out[k] = self.norm(k, out[k])
         return out
+
+    def lerobot_stats(self) -> dict[str, dict[str, torch.Tensor]]:
+        """Statistics for lerobot's normaliser that reproduce :class:`Normalizer` exactly.
+
+        Ours: ``(x - m) / (s + e)`` and ``x (s + e) + m`` (``e`` = 1e-5). lerobot's MEAN_STD
+        divides by ``std + 1e-8`` and multiplies back by ``std``: std = s + e - 1e-8 for the
+        inputs, s + e for the action. Its MIN_MAX, ``2 (x - min) / (max - min) - 1``, is ours with
+        min, max = m -/+ (s + e) (m and s being the mid-range and half-range here)."""
+        from lerobot.configs.types import NormalizationMode
+
+        lr_eps = 1e-8  # lerobot's NormalizerProcessorStep default
+        modes = self.policy.config.normalization_mapping
+        out: dict[str, dict[str, torch.Tensor]] = {}
+        for key in (*self.keys, ACTION_KEY):
+            mean, half = self.norm.mean(key), self.norm.std(key)  # std() includes our eps
+            ftype = "ACTION" if key == ACTION_KEY else "ENV" if key == ENV_STATE else "STATE"
+            if modes[ftype] == NormalizationMode.MIN_MAX:
+                out[key] = {"min": mean - half, "max": mean + half}
+            else:
+                out[key] = {"mean": mean, "std": half if key == ACTION_KEY else half - lr_eps}
+        return {k: {s: v.detach().clone() for s, v in st.items()} for k, st in out.items()}
+
+    def write_lerobot_files(self, folder: Path) -> None:
+        """lerobot's ``config.json`` (with its ``type``) and its pre/post-processors (our
+        normalisation) into ``folder``; the weights are written by the checkpoint module."""
+        from lerobot.policies.factory import make_pre_post_processors
+
+        cfg = self.policy.config
+        cfg._save_pretrained(folder)
+        pre, post = make_pre_post_processors(cfg, dataset_stats=self.lerobot_stats())
+        pre.save_pretrained(folder)
+        post.save_pretrained(folder)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         loss, info = self.policy.forward(self.normalise(batch))

@@ -7,6 +7,11 @@ Whatever the kind (``bc``, ``act``, ``diffusion``, ``sac``, ``ppo``), a checkpoi
 unpickled and ``torch.load`` is never called. The policy outputs the *nominal* twist: the
 safety layer is not inside it, it stays in the environment's step.
 
+A folder that lerobot's own trainer wrote (``lerobot-train``'s ``pretrained_model``: lerobot's
+``config.json`` with its ``type``, no ``sherlearn.json``) loads too, through lerobot's
+``from_pretrained`` and its processors (:mod:`sherlearn.policies.lerobot_pretrained`); its kind
+is ``lerobot:<type>``.
+
 The feature check: the checkpoint names the input features it was trained on (keys, shapes,
 element names). They must match the environment's (by default sherlearn's data contract,
 :mod:`sherlearn.features`); a mismatch is refused with a :class:`CheckpointError` naming it.
@@ -41,7 +46,8 @@ class Policy:
     """A loaded policy: ``policy(observation) -> (12,) float32`` nominal twist; ``reset()``.
 
     Attributes:
-        kind: ``"bc"``, ``"act"``, ``"diffusion"``, ``"sac"`` or ``"ppo"``.
+        kind: ``"bc"``, ``"act"``, ``"diffusion"``, ``"sac"``, ``"ppo"``, or
+            ``"lerobot:<type>"`` for a folder lerobot's trainer wrote.
         inputs: the observation features it reads (key -> :class:`FeatureSpec`).
         config: the checkpoint's ``config.json``.
         path: the checkpoint folder.
@@ -139,7 +145,8 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
     """Load any sherlearn policy checkpoint folder for acting.
 
     Args:
-        path: a folder written by ``sherlearn train`` (``config.json`` + ``model.safetensors``).
+        path: a folder written by ``sherlearn train`` (``config.json`` + ``model.safetensors``),
+            or a ``pretrained_model`` folder written by ``lerobot-train``.
         expect_features: the environment's observation features: a ``gym.spaces.Dict``
             (``env.observation_space``), or a mapping key -> shape / FeatureSpec. ``None``
             checks against sherlearn's data contract (:mod:`sherlearn.features`).
@@ -155,8 +162,16 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
             do not match (the message names the feature).
     """
     from sherlearn.policies import checkpoint as ckpt
+    from sherlearn.policies import lerobot_pretrained
 
     folder = Path(path)
+    if lerobot_pretrained.is_lerobot_pretrained(folder):
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(threads)
+        policy: Policy = lerobot_pretrained.load(folder, expect_features)
+        return policy
     config = ckpt.read_config(folder)
     kind = config.get("kind")
     if kind not in KINDS:
