@@ -1,8 +1,61 @@
 """sherlearn: learning from demonstration on a bimanual SHER pair with adaptive sclera force
 control in the loop of every action.
 
-Light on import: ``import sherlearn`` loads nothing heavy. See sherlearn.env, sherlearn.safety,
-sherlearn.teleop, sherlearn.policies.
+Light on import: ``import sherlearn`` loads nothing heavy (not even gymnasium). See
+sherlearn.env, sherlearn.safety, sherlearn.teleop, sherlearn.policies.
+
+Importing it registers ``sherlearn/VesselFollowing-v0`` with gymnasium: at once if gymnasium
+is already imported, else the moment gymnasium's registry is (an import hook that registers
+the id by its entry-point string and removes itself), so ::
+
+    import gymnasium as gym
+    import sherlearn
+    env = gym.make("sherlearn/VesselFollowing-v0")
+
+works in either import order, and a process that never imports gymnasium pays nothing.
 """
 
+from __future__ import annotations
+
+import sys
+from importlib.machinery import ModuleSpec, PathFinder
+from types import ModuleType
+
 __version__ = "0.1.0"
+
+_REGISTRY_MODULE = "gymnasium.envs.registration"
+
+
+def _register() -> None:
+    import sherlearn.env  # noqa: F401 - registers the ids (an entry-point string: nothing loads)
+
+
+class _RegisterWhenGymnasiumLoads:
+    """A ``sys.meta_path`` finder (importlib.abc.MetaPathFinder's protocol; that module costs
+    ~0.1 s to import) that finds nothing itself: it lets the path finder find gymnasium's
+    registry module and runs :func:`_register` right after that module has executed."""
+
+    def find_spec(self, fullname: str, path: object = None, target: ModuleType | None = None
+                  ) -> ModuleSpec | None:
+        if fullname != _REGISTRY_MODULE:
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = PathFinder.find_spec(fullname, path)  # type: ignore[arg-type]
+        loader = spec.loader if spec is not None else None
+        exec_module = getattr(loader, "exec_module", None)
+        if spec is None or loader is None or exec_module is None:
+            return spec
+
+        def exec_then_register(module: ModuleType) -> None:
+            exec_module(module)
+            _register()
+
+        loader.exec_module = exec_then_register  # type: ignore[method-assign]
+        return spec
+
+
+if _REGISTRY_MODULE in sys.modules:
+    _register()
+elif not any(isinstance(f, _RegisterWhenGymnasiumLoads) for f in sys.meta_path):
+    sys.meta_path.insert(0, _RegisterWhenGymnasiumLoads())
