@@ -15,22 +15,47 @@ from sherlearn.safety import SafetyLayer
 from sherlearn.safety.command import SafeCommand
 
 PKG = Path(sherlearn.__file__).parent
+# lerobot's plugins (lerobot-record, -teleoperate, -replay drive the pair through them); their
+# code is in sherlearn/lerobot_plugins, scanned with the package
+PLUGINS = tuple(PKG.parent / p for p in ("lerobot_robot_sher", "lerobot_teleoperator_sher",
+                                         "lerobot_env_sher"))
 
 # The robot side of the boundary: code that plays the physical robot and its servo.
 ROBOT_SIDE = {"env/sim.py", "ros/standin.py"}
 
 
+def sources() -> list[tuple[str, Path]]:
+    """(name, path) of every scanned file: sherlearn's relative to the package, the plugins'
+    relative to the repository."""
+    files = [(p.relative_to(PKG).as_posix(), p) for p in PKG.rglob("*.py")]
+    for root in PLUGINS:
+        files += [(p.relative_to(PKG.parent).as_posix(), p) for p in root.rglob("*.py")]
+    return files
+
+
 def calls_to(attr: str) -> list[tuple[str, int]]:
     found = []
-    for path in PKG.rglob("*.py"):
+    for rel, path in sources():
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Call):
                 f = node.func
                 name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
                 if name == attr:
-                    found.append((path.relative_to(PKG).as_posix(), node.lineno))
+                    found.append((rel, node.lineno))
     return found
+
+
+def test_the_scan_covers_the_lerobot_plugins() -> None:
+    names = {rel for rel, _ in sources()}
+    for root in PLUGINS:
+        assert f"{root.name}/__init__.py" in names, f"{root} is not scanned"
+    assert "lerobot_plugins/robot.py" in names
+
+
+def test_a_command_is_built_only_in_safety_command() -> None:
+    sites = {p for p, _ in calls_to("SafeCommand")} - {"safety/command.py"}
+    assert not sites, sites
 
 
 def test_commands_are_minted_only_by_the_safety_layer() -> None:
@@ -41,8 +66,7 @@ def test_commands_are_minted_only_by_the_safety_layer() -> None:
 def test_servo_is_driven_only_on_the_robot_side() -> None:
     sites = {p for p, _ in calls_to("_drive")}
     assert sites <= ROBOT_SIDE, sites
-    for path in PKG.rglob("*.py"):
-        rel = path.relative_to(PKG).as_posix()
+    for rel, path in sources():
         if rel not in ROBOT_SIDE:
             assert ".ctrl[" not in path.read_text(), f"{rel} writes MuJoCo controls"
 

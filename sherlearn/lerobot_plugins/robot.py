@@ -1,0 +1,372 @@
+"""The SHER pair as a lerobot ``Robot``: every action goes through the safety layer.
+
+:class:`SherRobot` holds a :class:`~sherlearn.safety.SafetyLayer` and a robot backend (the
+MuJoCo pair with the trial, :class:`SimTrialPair`, or the real pair over ROS, ``RosPair``)::
+
+    send_action({"right_vx": .., ..., "left_wz": ..})         lerobot's 12 action names
+      -> nominal twist (12,)    a missing, extra or non-numeric entry -> NaN: the arm brakes
+      -> SafetyLayer.tick(nominal, latest readings) -> SafeCommand, PairReport
+      -> backend.apply(SafeCommand)                             the only way to the robot
+      <- the applied body twist, under the same 12 names
+
+    get_observation() -> {"right_x": .., "sclera_force.right_Fx": .., ...,
+                          "safety.fault.right": .., ...}       floats, lerobot's flat layout
+
+lerobot's recorder folds the float observation entries into one ``observation.state`` vector
+(names as above) and stores the teleoperator's action as ``action``: the nominal twist. What the
+safety layer made of it is in the next frame's ``safety.*`` entries (the decision on the previous
+action; zero at the first frame), so the distinction between nominal and applied survives.
+
+Teleoperators that act on the observation (the scripted surgeon, the BMAT device mapping into the
+tool frame) read the robot's latest observation through :func:`latest_observation`: lerobot's
+loops do not hand the observation to a teleoperator.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from lerobot.robots import Robot
+from numpy.typing import NDArray
+
+from sherlearn.errors import ConfigError, RobotConnectionError
+from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, SAFETY_FEATURES
+from sherlearn.params import ARMS, AllParams
+from sherlearn.robot import PairObservation, RobotBackend, observation_dict
+from sherlearn.safety import PairReport, SafeCommand, SafetyLayer, SafetyMode, verify
+
+log = logging.getLogger(__name__)
+F32 = np.float32
+SherObs = dict[str, NDArray[np.float32]]
+
+ACTION_NAMES: tuple[str, ...] = ACTION_FEATURE.names
+"""lerobot's action keys: right (vx, vy, vz, wx, wy, wz) then left [m/s, rad/s], body frame."""
+
+
+def _flat_names(features: Any, prefix_strip: str) -> list[tuple[str, str, int]]:
+    """(feature key, flat name, index): ``observation.state`` keeps its element names (lerobot's
+    recorder strips a ``state.`` prefix), the others are ``<feature>.<element>``."""
+    out = []
+    for f in features:
+        short = f.key.removeprefix(prefix_strip)
+        out += [(f.key, n if short == "state" else f"{short}.{n}", i)
+                for i, n in enumerate(f.names)]
+    return out
+
+
+_OBS_NAMES = _flat_names(OBSERVATION_FEATURES, "observation.")
+_SAFETY_NAMES = _flat_names(SAFETY_FEATURES, "")
+
+
+def observation_names(with_safety: bool = True) -> tuple[str, ...]:
+    """The flat observation keys, in the order of sherlearn.features."""
+    names = [n for _, n, _ in _OBS_NAMES]
+    if with_safety:
+        names += [n for _, n, _ in _SAFETY_NAMES]
+    return tuple(names)
+
+
+def flatten(obs: SherObs, safety: dict[str, NDArray[np.float32]] | None) -> dict[str, float]:
+    """sherlearn's observation dict (+ the ``safety.*`` features) -> lerobot's flat floats."""
+    out = {name: float(obs[key][i]) for key, name, i in _OBS_NAMES}
+    if safety is not None:
+        out.update({name: float(safety[key][i]) for key, name, i in _SAFETY_NAMES})
+    return out
+
+
+def action_vector(action: Any) -> NDArray[np.float64]:
+    """lerobot's action dict -> the nominal twist (12,). Anything but exactly the 12 names with
+    numeric values gives NaN where it is wrong (all NaN for unknown names), which the safety
+    layer reports as BAD_COMMAND and brakes that arm on."""
+    vec = np.full(12, math.nan)
+    if not hasattr(action, "keys") or set(action.keys()) - set(ACTION_NAMES):
+        return vec
+    for i, name in enumerate(ACTION_NAMES):
+        try:
+            vec[i] = float(action[name])
+        except (KeyError, TypeError, ValueError):
+            vec[i] = math.nan
+    return vec
+
+
+# ---------------------------------------------------------------- the observation bus
+_LATEST: dict[str, SherObs] = {}
+_LAST_ID: list[str] = []
+
+
+def publish_observation(robot_id: str, obs: SherObs) -> None:
+    _LATEST[robot_id] = obs
+    _LAST_ID[:] = [robot_id]
+
+
+def latest_observation(robot_id: str | None = None) -> SherObs:
+    """The newest observation (sherlearn's dict) of the SHER robot ``robot_id`` in this process
+    (default: the one that observed last). Raises ConfigError when there is none."""
+    key = robot_id if robot_id is not None else (_LAST_ID[0] if _LAST_ID else None)
+    if key is None or key not in _LATEST:
+        raise ConfigError(
+            "this SHER teleoperator acts on the SHER robot's observation: run it with "
+            "--robot.type=sher_sim or sher_ros in the same command"
+            + (f" (no observation from robot id {robot_id!r}; set --teleop.robot_id to the "
+               "robot's --robot.id)" if robot_id is not None else ""))
+    return _LATEST[key]
+
+
+def forget_observation(robot_id: str) -> None:
+    _LATEST.pop(robot_id, None)
+    if _LAST_ID == [robot_id]:
+        _LAST_ID.clear()
+
+
+# ---------------------------------------------------------------- backends
+class SimTrialPair:
+    """The MuJoCo pair with the vessel-following trial on it: a RobotBackend with a ``task``
+    (as ``RosPair`` has from the stand-in), so the observation holds the trial's target.
+
+    ``apply`` takes only a SafeCommand (``SimPair.apply`` verifies it too).
+    """
+
+    def __init__(self, seed: int = 0, params: AllParams | None = None) -> None:
+        from sherlearn.env.sim import SimPair
+        from sherlearn.env.task import VesselTrial
+
+        self.sim = SimPair(params)
+        self.trial = VesselTrial(self.sim, self.sim.params.eye)
+        self.rng = np.random.default_rng(seed)
+        self.episodes = 0
+        self.reset_episode()
+
+    @property
+    def control_dt_s(self) -> float:
+        return self.sim.control_dt_s
+
+    def reset_episode(self, seed: int | None = None) -> None:
+        """Both robots home, a new trial (vessel order, sensor bias) drawn from the pair's rng."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.sim.reset(seed=int(self.rng.integers(0, 2**31 - 1)))
+        self.trial.reset(self.rng)
+        self.episodes += 1
+
+    def observe(self) -> PairObservation:
+        return self.sim.observe()
+
+    def apply(self, command: SafeCommand) -> None:
+        self.sim.apply(verify(command))
+        self.trial.update(self.sim.truth(), self.sim.reading("right").insertion_depth)
+
+    @property
+    def task(self) -> dict[str, Any]:
+        st, right = self.trial.state, self.sim.reading("right")
+        target = self.sim.world_to_base("right", self.trial.target_world()) - right.tip_pose[:3, 3]
+        return {"target_rel_m": target, "is_pin": float(self.trial.current().is_pin),
+                "progress": st.done_fraction, "success": st.success, "returned": st.returned,
+                "left_eye": st.left_eye, "task": self.task_text}
+
+    @property
+    def task_text(self) -> str:
+        from sherlearn.env.task import vessel_order_text
+
+        return vessel_order_text(self.trial.state.order)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+# ---------------------------------------------------------------- the robot
+class SessionStats:
+    """What a connection did, said once on disconnect (lerobot's CLIs print nothing of it)."""
+
+    def __init__(self) -> None:
+        self.actions = 0
+        self.faults = dict.fromkeys(ARMS, 0)
+        self.path_m = 0.0  # right tool tip's path length, {S}
+        self.max_force_n = dict.fromkeys(ARMS, 0.0)  # largest FBG sclera force |F| read
+        self._tip: NDArray[np.float64] | None = None
+
+    def add(self, report: PairReport, obs: PairObservation) -> None:
+        self.actions += 1
+        for arm in ARMS:
+            self.faults[arm] += int(report[arm].fault != 0)
+            f = float(np.linalg.norm(obs.arms[arm].sclera_force))
+            if math.isfinite(f):
+                self.max_force_n[arm] = max(self.max_force_n[arm], f)
+        tip = np.asarray(obs.arms["right"].tip_pose[:3, 3], dtype=float)
+        if self._tip is not None and np.isfinite(tip).all():
+            self.path_m += float(np.linalg.norm(tip - self._tip))
+        self._tip = tip
+
+    def summary(self) -> str:
+        return (f"{self.actions} actions through the safety layer; ticks with a fault: right "
+                f"{self.faults['right']}, left {self.faults['left']}; right tip path "
+                f"{self.path_m * 1e3:.2f} mm; max sclera force right "
+                f"{self.max_force_n['right'] * 1e3:.1f} mN, left "
+                f"{self.max_force_n['left'] * 1e3:.1f} mN")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What SherRobot reads of its lerobot config (both configs have these fields)."""
+
+    safety: str
+    observe_safety: bool
+
+    def __post_init__(self) -> None:
+        SafetyMode.parse(self.safety)
+
+
+class SherRobot(Robot):  # type: ignore[misc]  # lerobot ships no type information
+    """The SHER pair behind lerobot's Robot API; subclasses make the backend."""
+
+    def __init__(self, config: Any) -> None:
+        super().__init__(config)
+        self.config = config
+        self.settings = Settings(config.safety, config.observe_safety)
+        self.backend: RobotBackend | None = None
+        self.safety: SafetyLayer | None = None
+        self.last_report: PairReport | None = None
+        self.bus_id = config.id or self.name
+        self.cameras: dict[str, Any] = {}  # lerobot's recorder asks; the microscope is not one yet
+        self.stats = SessionStats()
+
+    # -- what subclasses provide
+    def make_backend(self) -> RobotBackend:
+        raise NotImplementedError
+
+    # -- lerobot's Robot API
+    @property
+    def observation_features(self) -> dict[str, type]:
+        return dict.fromkeys(observation_names(self.settings.observe_safety), float)
+
+    @property
+    def action_features(self) -> dict[str, type]:
+        return dict.fromkeys(ACTION_NAMES, float)
+
+    @property
+    def is_connected(self) -> bool:
+        return self.backend is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate: the SHER pair reports joint positions in SI units."""
+
+    def configure(self) -> None:
+        """Nothing to configure at run time."""
+
+    def connect(self, calibrate: bool = True) -> None:
+        if self.backend is not None:
+            raise ConfigError(f"{self} is already connected")
+        backend = self.make_backend()
+        self.safety = SafetyLayer(self.settings.safety, backend.control_dt_s)
+        self.backend = backend
+        self.last_report = None
+        self.stats = SessionStats()
+
+    def _require(self) -> tuple[RobotBackend, SafetyLayer]:
+        if self.backend is None or self.safety is None:
+            raise RobotConnectionError(f"{self} is not connected: call connect() first")
+        return self.backend, self.safety
+
+    def sher_observation(self, obs: PairObservation | None = None) -> SherObs:
+        """sherlearn's observation dict (the keys of sherlearn.features) of the latest readings."""
+        backend, _ = self._require()
+        obs = obs or backend.observe()
+        task: dict[str, Any] = getattr(backend, "task", None) or {}
+        target = np.asarray(task.get("target_rel_m", [math.nan] * 3), dtype=float)
+        zero12, zero2 = np.zeros(12, dtype=F32), np.zeros(2, dtype=F32)
+        return observation_dict(obs, target, float(task.get("is_pin", math.nan)),
+                                float(task.get("progress", math.nan)), zero12, zero2)
+
+    def get_observation(self) -> dict[str, float]:
+        self._maybe_reset()
+        obs = self.sher_observation()
+        publish_observation(self.bus_id, obs)
+        safety: dict[str, NDArray[np.float32]] | None = None
+        if self.settings.observe_safety:
+            safety = (self.last_report.features() if self.last_report is not None
+                      else {f.key: np.zeros(f.dim, dtype=F32) for f in SAFETY_FEATURES})
+        return flatten(obs, safety)
+
+    def send_action(self, action: dict[str, Any]) -> dict[str, float]:
+        """Nominal twist -> safety layer -> backend; returns the applied body twist."""
+        backend, safety = self._require()
+        nominal = action_vector(action)
+        obs = backend.observe()
+        command, report = safety.tick(nominal, obs.arms, obs.time_s)
+        backend.apply(command)
+        prev, self.last_report = self.last_report, report
+        self.stats.add(report, obs)
+        for arm in ARMS:
+            fault = report[arm].fault
+            if fault and (prev is None or prev[arm].fault != fault):
+                log.warning("SHER %s arm: %s (%s)", arm, fault.name, report[arm].message)
+        applied = np.concatenate([report.right.applied_twist, report.left.applied_twist])
+        return {name: float(v) for name, v in zip(ACTION_NAMES, applied, strict=True)}
+
+    def _maybe_reset(self) -> None:
+        """Hook: the simulated pair starts a new trial when one has ended."""
+
+    def disconnect(self) -> None:
+        backend, self.backend, self.safety = self.backend, None, None
+        forget_observation(self.bus_id)
+        if backend is None:
+            return
+        log.info("%s: %s", self, self.stats.summary())
+        stop = getattr(backend, "stop", None)
+        try:
+            if callable(stop):
+                stop()
+        finally:
+            backend.close()
+
+
+class SherSimRobot(SherRobot):
+    """The simulated pair: MuJoCo, one control tick (10 ms) of physics per ``send_action``
+    (record at ``--fps=100`` for real time). A trial that has ended (returned to the
+    intersection, or the tool left the eye) is followed by a new one when
+    ``reset_on_trial_end``."""
+
+    def make_backend(self) -> RobotBackend:
+        return SimTrialPair(seed=self.config.seed)
+
+    def _maybe_reset(self) -> None:
+        backend = self.backend
+        if not (self.config.reset_on_trial_end and isinstance(backend, SimTrialPair)):
+            return
+        st = backend.trial.state
+        if st.returned or st.left_eye:
+            backend.reset_episode()
+            if self.safety is not None:
+                self.safety.reset()
+            self.last_report = None
+
+
+class SherRosRobot(SherRobot):
+    """The real pair over ROS 1 (or ``sherlearn standin``): sherlearn.ros.backend.RosPair,
+    with its watchdog (zero velocity on stale readings, on any error and on disconnect)."""
+
+    def make_backend(self) -> RobotBackend:
+        from sherlearn.robot_factory import make_backend
+
+        kw = {"master_uri": self.config.master_uri or None}
+        if self.config.key_file:
+            kw["key_file"] = self.config.key_file
+        return make_backend("ros", **kw)
+
+
+def unflatten(flat: dict[str, Any]) -> SherObs:
+    """lerobot's flat observation (:func:`flatten`'s keys) -> sherlearn's observation dict."""
+    out: SherObs = {f.key: np.zeros(f.dim, dtype=F32) for f in OBSERVATION_FEATURES}
+    try:
+        for key, name, i in _OBS_NAMES:
+            out[key][i] = float(flat[name])
+    except KeyError as err:
+        raise ConfigError(f"not a SHER robot observation: no {err.args[0]!r}") from None
+    return out
