@@ -167,3 +167,62 @@ def test_the_keys_on_screen_are_those_of_the_devices_in_use() -> None:
     # the keys named are the keyboard device's: arrows and Page Up/Down drive the right arm
     assert keyboard.AXIS_KEYS[keyboard.PAGE_UP][:2] == ("right", 2)
     assert keyboard.AXIS_KEYS[keyboard.KP_ADD][:2] == ("left", 2)
+
+
+class SlowHandle:
+    """A stand-in for the viewer's handle whose overlays wait 0.1 s for a frame, as the real
+    one waits for the window's next frame (~90 ms with software GL under Xvfb here)."""
+
+    viewport = None
+
+    def __init__(self) -> None:
+        import mujoco
+
+        self.cam = mujoco.MjvCamera()
+        self.texts: list[Any] = []
+        self.syncs = 0
+        self.closed = False
+
+    def lock(self) -> Any:
+        import contextlib
+
+        return contextlib.nullcontext()
+
+    def set_texts(self, texts: Any) -> None:
+        time.sleep(0.1)
+        self.texts.append(texts)
+
+    def sync(self) -> None:
+        self.syncs += 1
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_the_loop_never_waits_for_the_windows_frame() -> None:
+    """Overlays set on every tick held teleop to 0.1x real time (3 s of sim: 28-40 s of wall
+    time under Xvfb); ``show`` hands them to a thread and only syncs."""
+    import mujoco
+
+    from sherlearn.teleop.viewer import TeleopViewer
+
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><camera name="overview"/><camera name="microscope"/>'
+        '<geom type="sphere" size="0.01"/></worldbody></mujoco>')
+    handle = SlowHandle()
+    viewer = TeleopViewer(handle, model, mujoco.MjData(model), ("keys", "Enter"), side=False)
+    assert (handle.cam.type, handle.cam.fixedcamid) == (mujoco.mjtCamera.mjCAMERA_FIXED, 1)
+    t0 = time.monotonic()
+    for tick in range(50):
+        viewer.show("time", f"tick {tick}")
+    assert time.monotonic() - t0 < 1.0  # 5 s if each show waited for a frame
+    assert handle.syncs == 50
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and not (handle.texts and
+                                               handle.texts[-1][1][3] == "tick 49"):
+        time.sleep(0.05)
+    assert handle.texts[-1][1][2:] == ("time", "tick 49")  # the latest reached the window
+    assert handle.texts[-1][0][2:] == ("keys", "Enter")
+    assert len(handle.texts) < 50  # stale ones were dropped, not queued
+    viewer.close()
+    assert handle.closed

@@ -5,9 +5,15 @@
     env.sim (model, data) -> mujoco.viewer.launch_passive: a GLFW window, its own render thread
       main view    the scene's ``microscope`` camera on the visual axis: the fundus fills it
       bottom right a side view of the eye and both tools (mujoco.Renderer, offscreen, every
-                   ``SIDE_PERIOD_S`` of wall time; dropped with a note where it cannot render)
+                   ``SIDE_PERIOD_S`` of wall time or less often, to take at most ``SIDE_SHARE``
+                   of it; dropped with a note where it cannot render)
       top left     the keys of the devices in use and of the viewer
       bottom left  live sclera forces, time, pins (``session.status_text``)
+
+The viewer's ``set_texts`` and ``set_images`` wait for the window's next frame (~90 ms a call
+with Mesa's software GL under Xvfb here; a frame at the screen's refresh on a GPU): called on every
+control tick, as before, they held the loop to 0.1x real time. A thread of the viewer's own hands
+the latest overlays over, so ``show`` only copies the state (``sync``, ~20 us).
 
 The viewer's own panels start hidden (Tab and Shift+Tab show them); ``[`` and ``]`` step through
 the scene's cameras and Esc frees the camera, as in MuJoCo's viewer.
@@ -16,6 +22,7 @@ the scene's cameras and Esc frees the camera, as in MuJoCo's viewer.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -24,7 +31,9 @@ MICROSCOPE_CAMERA = "microscope"
 SIDE_SIZE = (240, 320)  # (H, W) of the side-view inset [px]
 SIDE_MARGIN = 10  # inset's gap to the window's right and bottom edges [px]
 SIDE_CAMERA = {"distance": 0.05, "azimuth": 120.0, "elevation": -20.0}  # [m], [deg], [deg]
-SIDE_PERIOD_S = 0.25  # wall-clock time between side-view renders [s]
+SIDE_PERIOD_S = 0.25  # shortest wall-clock time between side-view renders [s]
+SIDE_SHARE = 0.2  # the most of the loop's wall time the side view may take (software GL: ~0.15 s
+# a render under load here, so one every 0.75 s; a GPU: every SIDE_PERIOD_S)
 SCLERA_GROUP = 3  # the translucent sclera's geom group: shown in the side view only
 
 RIGHT_KEYS = (("right arm", "Enter engages / releases"),
@@ -122,6 +131,12 @@ class TeleopViewer:
                 print(f"sherlearn teleop: no side view ({type(err).__name__}: {err}); set "
                       "MUJOCO_GL=egl for it", file=sys.stderr)
         self._next_side = 0.0
+        self._pending: dict[str, Any] = {}  # the latest overlays not yet handed to the window
+        self._closed = False
+        self._wake = threading.Condition()
+        self._overlays = threading.Thread(target=self._hand_over, name="teleop-overlays",
+                                          daemon=True)
+        self._overlays.start()
 
     @classmethod
     def open(cls, model: Any, data: Any, help_text: tuple[str, str],
@@ -142,18 +157,38 @@ class TeleopViewer:
         return bool(self.handle.is_running())
 
     def show(self, labels: str, values: str) -> None:
-        """Draw the keys and the live status (two columns) and hand the new state to the window."""
+        """Hand the new state to the window, the keys and the live status (two columns) to the
+        overlay thread; renders the side view every ``SIDE_PERIOD_S`` (here, where the state
+        is whole between two ticks)."""
         mj = self._mujoco
         small, large = mj.mjtFontScale.mjFONTSCALE_100, mj.mjtFontScale.mjFONTSCALE_150
-        self.handle.set_texts([(small, mj.mjtGridPos.mjGRID_TOPLEFT, *self.help_text),
-                               (large, mj.mjtGridPos.mjGRID_BOTTOMLEFT, labels, values)])
+        pending: dict[str, Any] = {
+            "texts": [(small, mj.mjtGridPos.mjGRID_TOPLEFT, *self.help_text),
+                      (large, mj.mjtGridPos.mjGRID_BOTTOMLEFT, labels, values)]}
         now = time.monotonic()
         if self.side is not None and now >= self._next_side:
-            self._next_side = now + SIDE_PERIOD_S
             rect = self.side_rect()
             if rect is not None:
-                self.handle.set_images((rect, self.side.render()))
+                pending["images"] = (rect, self.side.render())
+            spent = time.monotonic() - now
+            self._next_side = now + max(SIDE_PERIOD_S, spent / SIDE_SHARE)
+        with self._wake:
+            self._pending.update(pending)
+            self._wake.notify()
         self.handle.sync()
+
+    def _hand_over(self) -> None:
+        """The overlay thread: the latest texts and side image, each as the window takes it."""
+        while True:
+            with self._wake:
+                self._wake.wait_for(lambda: bool(self._pending) or self._closed)
+                if self._closed:
+                    return
+                pending, self._pending = self._pending, {}
+            if "texts" in pending:
+                self.handle.set_texts(pending["texts"])
+            if "images" in pending:
+                self.handle.set_images(pending["images"])
 
     def side_rect(self) -> Any:
         """The inset's rectangle, bottom right of the window; None while it does not fit."""
@@ -165,6 +200,10 @@ class TeleopViewer:
                                     vp.bottom + SIDE_MARGIN, w, h)
 
     def close(self) -> None:
+        with self._wake:
+            self._closed = True
+            self._wake.notify()
+        self._overlays.join(timeout=1.0)  # it may wait on a frame of a window closing
         if self.side is not None:
             self.side.close()
             self.side = None
