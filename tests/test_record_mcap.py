@@ -16,6 +16,7 @@ from sherlearn import cli  # noqa: E402
 from sherlearn.errors import DatasetError  # noqa: E402
 from sherlearn.record import load_dataset, read_conditions  # noqa: E402
 from sherlearn.record.convert import convert_log  # noqa: E402
+from sherlearn.record.foxglove_msgs import TOPICS as FOX_TOPICS  # noqa: E402
 from sherlearn.record.mcap_log import read_session, schemas  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
 
@@ -56,12 +57,13 @@ def test_every_tick_on_every_topic_with_json_schemas(session: tuple[Path, Path])
             assert (schema.encoding, ch.message_encoding) == ("jsonschema", "json")
             assert json.loads(schema.data)["type"] == "object"
             by_topic[ch.topic] = summary.statistics.channel_message_counts.get(ch.id, 0)
-        assert set(by_topic) == set(schemas())
+        assert set(by_topic) == set(schemas()) | set(FOX_TOPICS)
         ticks = 15 + 40 + 40  # the re-recorded attempt is logged too
         for topic in TICK_TOPICS:
             assert by_topic[topic] == ticks, topic
         assert by_topic["/episode"] == 6 and by_topic["/session"] == 1
         props = {t: schema["properties"] for t, (_name, schema) in schemas().items()}
+        assert by_topic["/tf"] == ticks  # the Foxglove topics: tests/test_foxglove_mcap.py
         times = []
         for _schema, ch, msg in reader.iter_messages(topics=list(TICK_TOPICS) + ["/episode"]):
             data = json.loads(msg.data)
@@ -69,7 +71,7 @@ def test_every_tick_on_every_topic_with_json_schemas(session: tuple[Path, Path])
             if ch.topic == "/right/sclera_force":
                 times.append(msg.log_time)
                 assert data["norm_mN"] == pytest.approx(np.hypot(data["fx_mN"], data["fy_mN"]))
-        assert np.all(np.diff(times) >= 10_000_000 - 1)  # 100 Hz session clock, monotonic
+        assert np.all(np.diff(times) >= 10_000_000 - 1)  # 100 Hz robot clock, monotonic
 
 
 def test_attempts_read_back(session: tuple[Path, Path]) -> None:
@@ -151,6 +153,9 @@ def test_non_finite_values_are_null_and_read_back_as_nan(tmp_path: Path) -> None
     rng = np.random.default_rng(3)
     frame = {f.key: rng.standard_normal(f.dim).astype(np.float32) for f in FEATURES}
     frame["observation.sclera_force"][1] = np.nan
+    for f in FEATURES:  # a feature that copies another (a name lerobot reads) is rebuilt
+        if getattr(f, "copy_of", None) is not None:
+            frame[f.key] = frame[f.copy_of].copy()
     frame["observation.state"][0] = np.inf
     frame["safety.applied_joint_velocity"][9] = -np.inf
     path = tmp_path / "nan.mcap"

@@ -1,7 +1,7 @@
 """The full-rate MCAP log of a recording session (every control tick, whatever the dataset fps).
 
 JSON messages with ``jsonschema`` schemas, zstd chunks, full indexes: what Foxglove and the mcap
-CLI read. Topics (times in the log are a session clock: ticks laid end to end, ns):
+CLI read (``foxglove/sherlearn_layout.json`` lays out its panels for this log). Topics:
 
 =====================  =======================================================================
 ``/session``           once, first: control rate, dataset fps, repo id, robot type, features
@@ -14,12 +14,24 @@ CLI read. Topics (times in the log are a session clock: ticks laid end to end, n
 ``/left/sclera_force``  same, left tool
 ``/joint_state``       every tick: name[10], position[10], velocity[10] (measured),
                        applied_velocity[10] (what the safety layer sent)
+``/tf``                ``foxglove.FrameTransforms``, every tick: both tool-tip frames in their
+                       bases; in simulation also the eye, and (once a second) the bases and
+                       the microscope in the world (:mod:`sherlearn.record.foxglove_msgs`)
+``/microscope/image``  ``foxglove.CompressedImage`` (JPEG), each recorded image (``--video``)
+``/log``               ``foxglove.Log``: episode starts and ends, safety faults, sclera force
+                       over the 120 mN limit and back
 =====================  =======================================================================
 
+Log time is the robot's clock: each attempt starts at the wall-clock time it began (or just
+after the previous attempt, when the simulator runs faster than real time), and each tick is
+placed at that start plus the robot's clock reading of the tick's observation since the
+attempt's reset (the simulator's time in simulation), so the log's timeline is the robot's.
+
 Every tick message has ``attempt`` (session-unique attempt number), ``tick`` (control tick in the
-attempt) and ``time_s`` (episode time). ``/observation``, ``/action`` and ``/safety`` hold every
-dataset feature except images, losslessly (float32 values written as JSON numbers, non-finite as
-``null``), so :mod:`sherlearn.record.convert` rebuilds the dataset from the log.
+attempt) and ``time_s`` (episode time on the robot's clock). ``/observation``, ``/action`` and
+``/safety`` hold every dataset feature except images (and features that copy another),
+losslessly (float32 values written as JSON numbers, non-finite as ``null``), so
+:mod:`sherlearn.record.convert` rebuilds the dataset from the log.
 
 Messages are encoded by orjson (NaN and infinities become ``null``, as its documentation says
 and ``tests/test_record_mcap.py`` checks): about ten times faster than ``json.dumps`` on the
@@ -49,6 +61,7 @@ from sherlearn.features import (
     SAFETY_FEATURES,
     Feature,
 )
+from sherlearn.record import foxglove_msgs as fox
 
 LOG_FORMAT = "sherlearn.session/1"
 _MAGIC = b"\x89MCAP0\r\n"
@@ -59,6 +72,12 @@ _TICK_FIELDS = {
     "time_s": {"type": "number", "description": "episode time [s]"},
 }
 JOINT_NAMES = [f"{arm}_{j}" for arm in ("right", "left") for j in JOINTS]
+SCLERA_LIMIT_MN = 120.0  # the paper's safe limit (DESIGN.md section 2)
+FAULTS = {0: "fault cleared", 1: "bad command", 2: "stale force reading", 3: "solver failure",
+          4: "infeasible constraints", -1: "fault code not a number"}  # safety.fault codes
+_LOGGED_OBSERVATION = tuple(f for f in OBSERVATION_FEATURES
+                            if getattr(f, "copy_of", None) is None)
+"""Observation features written to ``/observation``: those that copy another are rebuilt."""
 
 
 def _vector_schema(feat: Feature) -> dict[str, Any]:
@@ -105,7 +124,7 @@ def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
         "/session": ("sherlearn.Session", session),
         "/episode": ("sherlearn.EpisodeEvent", episode),
         "/observation": ("sherlearn.Observation",
-                         _group_schema("sherlearn.Observation", OBSERVATION_FEATURES,
+                         _group_schema("sherlearn.Observation", _LOGGED_OBSERVATION,
                                        "observation.")),
         "/action": ("sherlearn.Action", action),
         "/safety": ("sherlearn.Safety",
@@ -126,12 +145,15 @@ class SessionLog:
 
     Args:
         path: the ``.mcap`` file (its folder is created).
-        control_dt_s: control period [s] (the log's tick spacing).
+        control_dt_s: control period [s].
         session: what ``/session`` carries (dataset fps, repo id, robot type, ...).
+        scene: the simulator's frames (:func:`sherlearn.record.foxglove_msgs.scene_of`): the
+            bases, the microscope and the eye on ``/tf``; None on the real pair.
     """
 
     def __init__(self, path: str | Path, control_dt_s: float,
-                 session: Mapping[str, Any] | None = None) -> None:
+                 session: Mapping[str, Any] | None = None,
+                 scene: fox.SimScene | None = None) -> None:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
@@ -142,22 +164,28 @@ class SessionLog:
         self._writer.start(profile="", library="sherlearn")
         self._channels: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
-        for topic, (name, schema) in schemas().items():
+        topics = {**schemas(), **{t: (n, fox.SCHEMAS[n]) for t, n in fox.TOPICS.items()}}
+        for topic, (name, schema) in topics.items():
             if name not in schema_ids:
                 schema_ids[name] = self._writer.register_schema(
                     name=name, encoding="jsonschema", data=json.dumps(schema).encode())
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[name])
         self.dt_ns = int(round(control_dt_s * 1e9))
+        self._static_every = max(1, round(1.0 / control_dt_s))  # ticks: once a second
+        self._scene = scene
+        self._eye: tuple[Any, Any] | None = None
         self._t0_ns = time.time_ns()
-        self._clock_ns = self._t0_ns  # session clock
+        self._last_ns = self._t0_ns  # latest log time written
         self._attempt = -1
         self._attempt_t0 = self._t0_ns
         self._ticks = 0
+        self._fault = [0, 0]
+        self._over = [False, False]
         self._closed = False
         meta = {"format": LOG_FORMAT, "control_rate_hz": 1.0 / control_dt_s,
                 "started_unix_s": self._t0_ns / 1e9, **(session or {})}
-        self._send("/session", meta, self._clock_ns)
+        self._send("/session", meta, self._t0_ns)
         self._writer.add_metadata("sherlearn.session", {
             k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()})
 
@@ -170,26 +198,45 @@ class SessionLog:
     def attempt(self) -> int:
         return self._attempt
 
+    def message(self, text: str, level: str = "info", name: str = "sherlearn.record",
+                t_ns: int | None = None) -> None:
+        """A ``foxglove.Log`` line on ``/log`` (at the latest log time unless ``t_ns``)."""
+        t = self._last_ns if t_ns is None else t_ns
+        self._send(fox.LOG_TOPIC, fox.log_message(fox.stamp(t), level, text, name), t)
+
     def start_attempt(self, task: str, condition: Mapping[str, Any]) -> int:
-        """A new attempt at an episode begins; returns its attempt number."""
+        """A new attempt at an episode begins (after the robot's reset); returns its number."""
         self._attempt += 1
         self._ticks = 0
-        self._clock_ns += 1
-        self._attempt_t0 = self._clock_ns
+        self._fault = [0, 0]
+        self._over = [False, False]
+        self._attempt_t0 = max(time.time_ns(), self._last_ns + self.dt_ns)
+        self._last_ns = self._attempt_t0
+        cond = json.loads(json.dumps(condition, default=str))
         self._send("/episode", {"attempt": self._attempt, "event": "start", "task": task,
-                                "condition": json.loads(json.dumps(condition, default=str))},
-                   self._clock_ns)
+                                "condition": cond}, self._attempt_t0)
+        what = ", ".join(f"{k} {cond[k]}" for k in ("seed", "mode", "posture", "operator",
+                                                     "safety") if k in cond)
+        self.message(f"attempt {self._attempt} starts ({what}): {task}")
+        if self._scene is not None:
+            self._scene.refresh()
+            self._eye = self._scene.eye()
         return self._attempt
 
-    def log_tick(self, frame: Mapping[str, NDArray[np.float32]], tick: int,
-                 time_s: float) -> None:
-        """One control tick: observation, nominal action, safety decision."""
-        t_ns = self._attempt_t0 + (tick + 1) * self.dt_ns
-        self._clock_ns = max(self._clock_ns, t_ns)
+    def log_tick(self, frame: Mapping[str, NDArray[np.float32]], tick: int, time_s: float,
+                 image: NDArray[np.uint8] | None = None) -> None:
+        """One control tick: observation, nominal action, safety decision, frames, image.
+
+        Args:
+            time_s: the robot's clock at the tick's observation, since the attempt's reset [s].
+            image: the microscope image recorded with this tick's frame, if any.
+        """
+        t_ns = self._attempt_t0 + int(round(time_s * 1e9))
+        self._last_ns = max(self._last_ns, t_ns)
         self._ticks = tick + 1
         head: dict[str, Any] = {"attempt": self._attempt, "tick": tick, "time_s": float(time_s)}
         obs = dict(head)
-        for f in OBSERVATION_FEATURES:
+        for f in _LOGGED_OBSERVATION:
             obs[f.key.removeprefix("observation.")] = _named(f, frame[f.key])
         self._send("/observation", obs, t_ns)
         self._send("/action", {**head, **_named(ACTION_FEATURE, frame["action"])}, t_ns)
@@ -198,25 +245,57 @@ class SessionLog:
             saf[f.key.removeprefix("safety.")] = _named(f, frame[f.key])
         self._send("/safety", saf, t_ns)
         fs = frame["observation.sclera_force"].astype(float) * 1e3
-        for i, arm in enumerate(("right", "left")):
+        for i, arm in enumerate(fox.ARMS):
             fx, fy = float(fs[2 * i]), float(fs[2 * i + 1])
+            norm = math.hypot(fx, fy)
             self._send(f"/{arm}/sclera_force", {
-                **head, "fx_mN": fx, "fy_mN": fy, "norm_mN": math.hypot(fx, fy)}, t_ns)
+                **head, "fx_mN": fx, "fy_mN": fy, "norm_mN": norm}, t_ns)
+            if (norm > SCLERA_LIMIT_MN) != self._over[i] and math.isfinite(norm):
+                self._over[i] = not self._over[i]
+                self.message(f"{arm} sclera force {norm:.1f} mN: "
+                             + ("over" if self._over[i] else "back under")
+                             + f" the {SCLERA_LIMIT_MN:g} mN limit",
+                             "warning" if self._over[i] else "info", t_ns=t_ns)
         state = frame["observation.state"]
         self._send("/joint_state", {
             **head, "name": JOINT_NAMES,
             "position": state[:10].tolist(),
             "velocity": frame["observation.joint_velocity"].tolist(),
             "applied_velocity": frame["safety.applied_joint_velocity"].tolist()}, t_ns)
+        ts = fox.stamp(t_ns)
+        tfs = fox.tool_transforms(ts, frame["observation.tip_pose"])
+        if self._scene is not None:
+            if tick % self._static_every == 0:
+                tfs += self._scene.static(ts)
+            if self._eye is not None and (eye := fox.transform(ts, fox.WORLD, "eye",
+                                                               *self._eye)) is not None:
+                tfs.append(eye)
+            self._eye = self._scene.eye()  # after the step: the next tick's observation
+        self._send(fox.TF_TOPIC, {"transforms": tfs}, t_ns)
+        if image is not None:
+            self._send(fox.IMAGE_TOPIC, fox.jpeg_image(ts, image), t_ns)
+        faults = frame["safety.fault"]
+        for i, arm in enumerate(fox.ARMS):
+            code = int(faults[i]) if math.isfinite(float(faults[i])) else -1
+            if code != self._fault[i]:
+                self.message(f"{arm} arm: {FAULTS.get(code, f'fault {code}')}"
+                             + (" (the arm is stopped)" if code else ""),
+                             "warning" if code else "info", name="sherlearn.safety", t_ns=t_ns)
+                self._fault[i] = code
 
     def end_attempt(self, saved_as: int | None, reason: str = "") -> None:
         """The attempt ends: saved as dataset episode ``saved_as``, or discarded (None)."""
-        self._clock_ns += 1
+        self._last_ns += 1
         event = "saved" if saved_as is not None else "discarded"
         self._send("/episode", {"attempt": self._attempt, "event": event,
                                 "episode_index": saved_as, "ticks": self._ticks,
-                                "reason": reason}, self._clock_ns)
-        self._clock_ns += self.dt_ns
+                                "reason": reason}, self._last_ns)
+        if saved_as is not None:
+            self.message(f"attempt {self._attempt} saved as episode {saved_as} "
+                         f"({self._ticks} ticks){': ' + reason if reason else ''}")
+        else:
+            self.message(f"attempt {self._attempt} discarded ({reason or 'no reason given'}; "
+                         f"{self._ticks} ticks)", "warning")
 
     def close(self) -> None:
         if self._closed:
@@ -260,8 +339,11 @@ def _vec(feat: Feature, named: Mapping[str, Any]) -> NDArray[np.float32]:
 def _frame(obs: Mapping[str, Any], act: Mapping[str, Any],
            saf: Mapping[str, Any]) -> dict[str, NDArray[np.float32]]:
     frame = {}
-    for f in OBSERVATION_FEATURES:
+    for f in _LOGGED_OBSERVATION:
         frame[f.key] = _vec(f, obs[f.key.removeprefix("observation.")])
+    for f in OBSERVATION_FEATURES:
+        if (src := getattr(f, "copy_of", None)) is not None:
+            frame[f.key] = frame[src].copy()
     frame["action"] = _vec(ACTION_FEATURE, act)
     for f in SAFETY_FEATURES:
         frame[f.key] = _vec(f, saf[f.key.removeprefix("safety.")])
@@ -385,5 +467,6 @@ def feature_names_match(meta: Mapping[str, Any]) -> list[str]:
     if not isinstance(feats, Mapping):
         return ["the log declares no features"]
     want = {k: v.lerobot() for k, v in FEATURE_BY_KEY.items()}
-    have = {k: v for k, v in feats.items() if v.get("dtype") != "video"}
+    # the log holds the float features; images and the per-episode condition string are not
+    have = {k: v for k, v in feats.items() if v.get("dtype") not in ("video", "image", "string")}
     return feature_mismatch(have, want)
