@@ -18,7 +18,7 @@ works in either import order, and a process that never imports gymnasium pays no
 from __future__ import annotations
 
 import sys
-from importlib.machinery import ModuleSpec, PathFinder
+from importlib.machinery import ModuleSpec
 from types import ModuleType
 
 __version__ = "0.1.0"
@@ -32,8 +32,8 @@ def _register() -> None:
 
 class _RegisterWhenGymnasiumLoads:
     """A ``sys.meta_path`` finder (importlib.abc.MetaPathFinder's protocol; that module costs
-    ~0.1 s to import) that finds nothing itself: it lets the path finder find gymnasium's
-    registry module and runs :func:`_register` right after that module has executed."""
+    ~0.1 s to import) that finds nothing itself: it removes itself, lets the other finders find
+    gymnasium's registry module and runs :func:`_register` right after that module has run."""
 
     def find_spec(self, fullname: str, path: object = None, target: ModuleType | None = None
                   ) -> ModuleSpec | None:
@@ -41,7 +41,12 @@ class _RegisterWhenGymnasiumLoads:
             return None
         if self in sys.meta_path:
             sys.meta_path.remove(self)
-        spec = PathFinder.find_spec(fullname, path)  # type: ignore[arg-type]
+        spec = None
+        for finder in sys.meta_path:  # the finders after this one, as the import would ask them
+            find = getattr(finder, "find_spec", None)
+            spec = find(fullname, path, target) if find is not None else None
+            if spec is not None:
+                break
         loader = spec.loader if spec is not None else None
         exec_module = getattr(loader, "exec_module", None)
         if spec is None or loader is None or exec_module is None:

@@ -7,7 +7,8 @@
 
 A policy is anything with ``__call__(observation) -> 12-vector`` and optionally ``reset()``
 (and, for an operator that works the handles or the pedals, ``before_step(env)``).
-Policy specs: ``scripted``, ``random``, ``package.module:factory``, a checkpoint folder, or
+Policy specs: ``scripted``, ``random``, ``package.module:factory``, a checkpoint folder
+(``sherlearn train``'s, or a ``pretrained_model`` folder of ``lerobot-train``), or
 ``operator:bmat|bmac:sitting|standing`` (a simulated surgeon of sherlearn.teleop);
 :func:`register_resolver` adds more (a resolver maps a spec to a PolicyFactory or None).
 """

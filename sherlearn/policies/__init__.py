@@ -5,6 +5,8 @@
 - :mod:`sherlearn.policies.rl`: stable-baselines3 SAC / PPO behind the safety shield.
 - :mod:`sherlearn.policies.loader`: ``load_policy(folder)``, the one loader and acting
   interface for all of them (safetensors + JSON checkpoints, never unpickled).
+- :mod:`sherlearn.policies.lerobot_pretrained`: a ``pretrained_model`` folder that lerobot's
+  own trainer wrote, loaded by ``load_policy`` too.
 - :mod:`sherlearn.policies.training`: the shared supervised loop (accelerate, resume, seeds).
 
 Importing this package imports neither torch nor lerobot; ``load_policy`` does, when called.
