@@ -41,7 +41,7 @@ class _RegisterWhenGymnasiumLoads:
             return None
         if self in sys.meta_path:
             sys.meta_path.remove(self)
-        spec = None
+        spec: ModuleSpec | None = None
         for finder in sys.meta_path:  # the finders after this one, as the import would ask them
             find = getattr(finder, "find_spec", None)
             spec = find(fullname, path, target) if find is not None else None
@@ -56,7 +56,7 @@ class _RegisterWhenGymnasiumLoads:
             exec_module(module)
             _register()
 
-        loader.exec_module = exec_then_register  # type: ignore[method-assign]
+        setattr(loader, "exec_module", exec_then_register)  # noqa: B010 - this loader only
         return spec
 
 
