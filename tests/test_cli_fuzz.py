@@ -337,7 +337,16 @@ def _repair_cases() -> list[tuple[list[str], str]]:
             (["repair", "--root", "badeval"], "badeval"), (["repair", "--root", "taken", "--rot", "x"], "--rot")]
 
 
-CASES = TABLE + GENERATED + _repair_cases()
+VIEW_CASES: list[tuple[list[str], str]] = [
+    (["view"], "--root"), (["view", "--root", "missing"], "missing"),
+    (["view", "--root", "afile"], "afile"), (["view", "--root", "taken"], "taken"),
+    (["view", "--root", "dataset", "--save", "new/rrd"], "dataset"),
+    (["view", "--root", "dataset", "--episode", "-1"], "--episode"),
+    (["view", "--root", "dataset", "--batch-size", "0"], "--batch-size"),
+]
+"""``sherlearn view`` (lerobot's viewer with the forces; tests/test_lerobot_viz.py)."""
+
+CASES = TABLE + GENERATED + _repair_cases() + VIEW_CASES
 
 
 def test_there_are_enough_cases() -> None:
