@@ -25,10 +25,15 @@ if [ ! -x .venv/bin/python ]; then
   PY=$(find_python)
   $PY -m venv .venv
 fi
+# lerobot finds plugins by distribution name: the code-less distributions in plugins/ carry the
+# names of sherlearn's lerobot_robot_sher, lerobot_teleoperator_sher and lerobot_env_sher
+PLUGINS="lerobot_robot_sher lerobot_teleoperator_sher lerobot_env_sher"
 if ! .venv/bin/python -c 'import sherlearn, lerobot, mujoco, pytest' >/dev/null 2>&1 \
+   || ! .venv/bin/python -c "import importlib.metadata as m; [m.distribution(n) for n in '$PLUGINS'.split()]" >/dev/null 2>&1 \
    || [ pyproject.toml -nt .venv/.sherlearn-installed ]; then
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[dev]"
+  .venv/bin/python -m pip install -q --no-deps $(printf './plugins/%s ' $PLUGINS)
   touch .venv/.sherlearn-installed
 fi
 if [ -f scripts/ros_setup.sh ]; then
