@@ -180,7 +180,7 @@ class SessionLog:
         self._attempt = -1
         self._attempt_t0 = self._t0_ns
         self._ticks = 0
-        self._fault = [0, 0]
+        self._fault: list[float] = [0, 0]  # safety.fault codes of the last tick
         self._over = [False, False]
         self._closed = False
         meta = {"format": LOG_FORMAT, "control_rate_hz": 1.0 / control_dt_s,
@@ -274,9 +274,11 @@ class SessionLog:
         self._send(fox.TF_TOPIC, {"transforms": tfs}, t_ns)
         if image is not None:
             self._send(fox.IMAGE_TOPIC, fox.jpeg_image(ts, image), t_ns)
-        faults = frame["safety.fault"]
+        faults = frame["safety.fault"].tolist()
+        if faults == self._fault:
+            return
         for i, arm in enumerate(fox.ARMS):
-            code = int(faults[i]) if math.isfinite(float(faults[i])) else -1
+            code = int(faults[i]) if math.isfinite(faults[i]) else -1
             if code != self._fault[i]:
                 self.message(f"{arm} arm: {FAULTS.get(code, f'fault {code}')}"
                              + (" (the arm is stopped)" if code else ""),
