@@ -4,8 +4,9 @@
       -> EpisodeWriter (create or resume) -> dataset + conditions
 
 Only attempts the session saved are converted (re-recorded or interrupted ones are skipped,
-unless ``include_unsaved``); each keeps its task and condition. Images are not in the log, so
-the dataset is state-only.
+unless ``include_unsaved``); each keeps its task and condition. The dataset is state-only: the
+log's microscope images (JPEG on ``/microscope/image``, with ``record --video``) are for
+viewing, not converted.
 """
 
 from __future__ import annotations
