@@ -101,7 +101,7 @@ def test_plugin_distributions_are_installed_under_the_names_lerobot_looks_for() 
     names = {d.metadata["Name"] for d in importlib.metadata.distributions()}
     missing = [p for p in PLUGINS if p not in names]
     assert not missing, (f"not installed: {missing}; run bash scripts/setup.sh or pip install "
-                         "--no-deps --no-build-isolation " + " ".join(f"./plugins/{p}" for p in missing))
+                         "--no-deps " + " ".join(f"./plugins/{p}" for p in missing))
     for p in PLUGINS:
         assert Path(__import__(p).__file__).parent.parent == Path(__file__).parents[1]
 

@@ -4,9 +4,8 @@ lerobot's rollout turns a gym observation dict into policy inputs by key: ``envi
 -> ``observation.environment_state``, any other key ``k`` -> ``observation.k``. So the wrapper
 below names each of sherlearn's observation features without its ``observation.`` prefix, and a
 policy sees exactly the keys of a sherlearn dataset (``observation.state``,
-``observation.sclera_force``, ...), plus ``observation.environment_state``: the sclera force again,
-as sherlearn's lerobot policies take it (sherlearn.policies.lerobot_policies: ACT and diffusion
-need an environment state or an image)::
+``observation.sclera_force``, ..., ``observation.environment_state``: the sclera force again,
+which lerobot's ACT and diffusion take as their ENV input; sherlearn.features)::
 
     policy -> action (B, 12) -> VesselFollowingEnv.step: SafetyLayer -> SafeCommand -> SimPair
     obs {"observation.state": ..} -> {"state": .., "sclera_force": .., "environment_state": ..}
@@ -25,13 +24,12 @@ from lerobot.configs import FeatureType, PolicyFeature
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
-from sherlearn.features import ACTION_FEATURE, FEATURE_BY_KEY, OBSERVATION_FEATURES
+from sherlearn.features import ACTION_FEATURE, ENV_STATE_KEY, OBSERVATION_FEATURES
 
 log = logging.getLogger(__name__)
 F32 = np.float32
 ENV_ID = "sherlearn/VesselFollowing-v0"
 CONTROL_HZ = 100
-ENV_STATE_SOURCE = "observation.sclera_force"
 
 
 def env_key(feature_key: str) -> str:
@@ -44,11 +42,9 @@ def policy_features() -> tuple[dict[str, PolicyFeature], dict[str, str]]:
     fmap = {"action": "action"}
     for f in OBSERVATION_FEATURES:
         k = env_key(f.key)
-        features[k] = PolicyFeature(type=FeatureType.STATE, shape=(f.dim,))
+        kind = FeatureType.ENV if f.key == ENV_STATE_KEY else FeatureType.STATE
+        features[k] = PolicyFeature(type=kind, shape=(f.dim,))
         fmap[k] = f.key
-    features["environment_state"] = PolicyFeature(
-        type=FeatureType.ENV, shape=(FEATURE_BY_KEY[ENV_STATE_SOURCE].dim,))
-    fmap["environment_state"] = "observation.environment_state"
     return features, fmap
 
 
@@ -60,15 +56,12 @@ class LerobotView(gym.Wrapper[Any, Any, Any, Any]):
         spaces: dict[str, gym.Space[Any]] = {
             env_key(f.key): gym.spaces.Box(-np.inf, np.inf, (f.dim,), dtype=F32)
             for f in OBSERVATION_FEATURES}
-        spaces["environment_state"] = spaces[env_key(ENV_STATE_SOURCE)]
         self.observation_space = gym.spaces.Dict(spaces)
         self._max_episode_steps = max_episode_steps
         self._render_failed = False
 
     def _obs(self, obs: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
-        out = {env_key(k): v for k, v in obs.items()}
-        out["environment_state"] = obs[ENV_STATE_SOURCE].copy()
-        return out
+        return {env_key(k): v for k, v in obs.items()}
 
     def reset(self, **kwargs: Any) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)

@@ -34,7 +34,7 @@ from lerobot.robots import Robot
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError, RobotConnectionError
-from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, SAFETY_FEATURES
+from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, SAFETY_FEATURES, Feature
 from sherlearn.params import ARMS, AllParams
 from sherlearn.robot import PairObservation, RobotBackend, observation_dict
 from sherlearn.safety import PairReport, SafeCommand, SafetyLayer, SafetyMode, verify
@@ -47,11 +47,15 @@ ACTION_NAMES: tuple[str, ...] = ACTION_FEATURE.names
 """lerobot's action keys: right (vx, vy, vz, wx, wy, wz) then left [m/s, rad/s], body frame."""
 
 
-def _flat_names(features: Any, prefix_strip: str) -> list[tuple[str, str, int]]:
+def _flat_names(features: tuple[Feature, ...], prefix_strip: str) -> list[tuple[str, str, int]]:
     """(feature key, flat name, index): ``observation.state`` keeps its element names (lerobot's
-    recorder strips a ``state.`` prefix), the others are ``<feature>.<element>``."""
+    recorder strips a ``state.`` prefix), the others are ``<feature>.<element>``; a feature that
+    is a copy of another (``observation.environment_state``) is left out: lerobot's recorder
+    folds every float into one ``observation.state`` vector, where a copy adds nothing."""
     out = []
     for f in features:
+        if f.copy_of is not None:
+            continue
         short = f.key.removeprefix(prefix_strip)
         out += [(f.key, n if short == "state" else f"{short}.{n}", i)
                 for i, n in enumerate(f.names)]
@@ -369,4 +373,7 @@ def unflatten(flat: dict[str, Any]) -> SherObs:
             out[key][i] = float(flat[name])
     except KeyError as err:
         raise ConfigError(f"not a SHER robot observation: no {err.args[0]!r}") from None
+    for f in OBSERVATION_FEATURES:  # the copies (observation.environment_state)
+        if f.copy_of is not None:
+            out[f.key] = out[f.copy_of].copy()
     return out
