@@ -9,6 +9,7 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -40,7 +41,7 @@ from sherlearn.safety.command import SafeCommand  # noqa: E402
 
 PLUGINS = ("lerobot_robot_sher", "lerobot_teleoperator_sher", "lerobot_env_sher")
 BIN = Path(sys.executable).parent
-SUMMARY = re.compile(r"(\d+) actions through the safety layer; ticks with a fault: right (\d+), "
+SUMMARY = re.compile(r"sherlearn sher_(?:sim|ros): (\d+) actions through the safety layer; ticks with a fault: right (\d+), "
                      r"left (\d+); right tip path ([0-9.]+) mm")
 
 
@@ -308,6 +309,28 @@ def test_lerobot_teleoperate_drives_the_simulated_pair(cli_env, tmp_path) -> Non
     assert 0.5 * TELEOP_S * 100 <= n <= TELEOP_S * 100 + 2  # ~100 Hz, each through the safety layer
     assert (fault_r, fault_l) == (0, 0)
     assert path_mm > 0.2 * n / 100 * 2  # the scripted surgeon's 2 mm/s, with margin
+
+
+@pytest.mark.skipif(
+    shutil.which("roscore") is None
+    or subprocess.run([sys.executable, "-c", "import rospy"], capture_output=True).returncode,
+    reason="ROS 1 not installed (bash scripts/ros_setup.sh)")
+def test_lerobot_teleoperate_drives_the_ros_pair_through_the_stand_in(cli_env, tmp_path) -> None:
+    from test_ros_live import World  # roscore + `sherlearn standin` (the MuJoCo pair over ROS)
+
+    world = World(tmp_path)
+    try:
+        env = {**cli_env, **world.env}
+        out, wall = lerobot_cli("lerobot-teleoperate", env, tmp_path, "--robot.type=sher_ros",
+                                f"--robot.master_uri={world.core.uri}",
+                                "--teleop.type=sher_scripted", "--fps=100",
+                                f"--teleop_time_s={TELEOP_S}")
+    finally:
+        world.close()
+    n, fault_r, fault_l, path_mm = summary(out)
+    assert n >= 20 and (fault_r, fault_l) == (0, 0)  # the stand-in's readings come at 50-100 Hz
+    assert path_mm > 0.2  # the stand-in's pair moved, commanded through the signed ROS link
+    assert re.search(rf"sherlearn ros: {n} commands", out), out[-2000:]
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -322,7 +323,8 @@ class SherRobot(Robot):  # type: ignore[misc]  # lerobot ships no type informati
         forget_observation(self.bus_id)
         if backend is None:
             return
-        log.info("%s: %s", self, self.stats.summary())
+        # stderr, not logging: rospy takes the root logger over in sher_ros
+        print(f"sherlearn {self.name}: {self.stats.summary()}", file=sys.stderr, flush=True)
         stop = getattr(backend, "stop", None)
         try:
             if callable(stop):
