@@ -15,7 +15,10 @@ the sclera force is stored twice: under sherlearn's name ``observation.sclera_fo
 sherlearn's trainer, metrics and reports read; datasets from before ``environment_state`` have
 only this one and stay readable) and as :data:`ENV_STATE_KEY`, the same four numbers
 (:attr:`Feature.copy_of`), so that ``lerobot-train --policy.type=act|diffusion`` runs on a
-default recording unchanged.
+default recording unchanged. (lerobot's ACT and diffusion leave an ENV input unnormalised by
+default; sherlearn's trainer normalises it as the state. For the same with lerobot-train pass
+``--policy.normalization_mapping='{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV":
+"MEAN_STD", "ACTION": "MEAN_STD"}'``, MIN_MAX for diffusion's.)
 
 Keys with dots are lerobot's convention; torch module names cannot hold dots (SB3's
 ``MultiInputPolicy``), so :func:`dot_free` gives the names the gymnasium wrapper
