@@ -12,6 +12,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -46,18 +47,23 @@ SUMMARY = re.compile(r"sherlearn sher_(?:sim|ros): (\d+) actions through the saf
 
 
 # ------------------------------------------------------------------ helpers
+CALIBRATION = Path(tempfile.gettempdir()) / "sherlearn-test-calibration"
+"""lerobot makes a calibration folder per device (the SHER pair needs none): not in ~/.cache."""
+
+
 def robot(**kw):
-    return make_robot_from_config(RobotConfig.get_choice_class("sher_sim")(**kw))
+    return make_robot_from_config(RobotConfig.get_choice_class("sher_sim")(
+        calibration_dir=CALIBRATION, **kw))
 
 
 def scripted(**kw):
-    return make_teleoperator_from_config(TeleoperatorConfig.get_choice_class("sher_scripted")(**kw))
+    return make_teleoperator_from_config(TeleoperatorConfig.get_choice_class("sher_scripted")(
+        calibration_dir=CALIBRATION, **kw))
 
 
 @pytest.fixture
-def pair(tmp_path, monkeypatch):
-    monkeypatch.setenv("HF_LEROBOT_CALIBRATION", str(tmp_path / "calibration"))
-    r = robot(calibration_dir=tmp_path / "calibration")
+def pair():
+    r = robot()
     r.connect()
     yield r
     r.disconnect()
@@ -223,7 +229,7 @@ def test_observation_is_lerobots_flat_layout_of_sherlearns_features(pair) -> Non
     assert not math.isnan(obs["target_dx"])  # the simulated trial's target is observed
 
 
-def test_scripted_teleop_needs_a_sher_robot(tmp_path) -> None:
+def test_scripted_teleop_needs_a_sher_robot() -> None:
     teleop = scripted(robot_id="nobody")
     teleop.connect()
     with pytest.raises(ConfigError, match="--robot.type=sher_sim"):
@@ -248,7 +254,7 @@ def test_a_network_device_drives_the_robot_through_the_bmat_mapping(pair, monkey
     key = "6f1c0e57a3b2d49088c1f2e3d4a5b6c7"
     monkeypatch.setenv(KEY_ENV, key)
     teleop = make_teleoperator_from_config(TeleoperatorConfig.get_choice_class("sher_device")(
-        device="network", port=0))
+        device="network", port=0, calibration_dir=CALIBRATION))
     teleop.connect()
     try:
         dev = teleop.operator.devices["right"]
@@ -321,6 +327,7 @@ def test_lerobot_teleoperate_drives_the_ros_pair_through_the_stand_in(cli_env, t
     world = World(tmp_path)
     try:
         env = {**cli_env, **world.env}
+        env.pop("ROS_MASTER_URI", None)  # the master comes from --robot.master_uri
         out, wall = lerobot_cli("lerobot-teleoperate", env, tmp_path, "--robot.type=sher_ros",
                                 f"--robot.master_uri={world.core.uri}",
                                 "--teleop.type=sher_scripted", "--fps=100",
