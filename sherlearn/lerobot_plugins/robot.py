@@ -295,8 +295,10 @@ class SherRobot(Robot):  # type: ignore[misc]  # lerobot ships no type informati
         publish_observation(self.bus_id, obs)
         safety: dict[str, NDArray[np.float32]] | None = None
         if self.settings.observe_safety:
-            safety = (self.last_report.features() if self.last_report is not None
-                      else {f.key: np.zeros(f.dim, dtype=F32) for f in SAFETY_FEATURES})
+            # zeros before the first action (and for a feature the report does not fill)
+            safety = {f.key: np.zeros(f.dim, dtype=F32) for f in SAFETY_FEATURES}
+            if self.last_report is not None:
+                safety.update(self.last_report.features())
         return flatten(obs, safety)
 
     def send_action(self, action: dict[str, Any]) -> dict[str, float]:
