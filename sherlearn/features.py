@@ -109,6 +109,10 @@ SAFETY_FEATURES: tuple[Feature, ...] = (
 
 FEATURES: tuple[Feature, ...] = OBSERVATION_FEATURES + (ACTION_FEATURE,) + SAFETY_FEATURES
 FEATURE_BY_KEY = {f.key: f for f in FEATURES}
+OPTIONAL: frozenset[str] = frozenset(
+    [f.key for f in FEATURES if f.copy_of is not None] + ["safety.guards", "safety.retracting"])
+"""Features added after datasets were recorded without them, derived from others or
+report-only: ``record --resume`` goes on without them on such a dataset."""
 
 
 SCLERA_FORCE_KEY = "observation.sclera_force"

@@ -326,3 +326,26 @@ def test_checkpoint_every_n_commits_in_groups(tmp_path: Path) -> None:
     data = ds.hf_dataset.with_format("numpy")
     assert list(np.asarray(data["index"])) == list(range(sum(lengths)))
     assert sorted(read_conditions(root)) == list(range(5))
+
+
+def test_resume_goes_on_without_features_added_since(tmp_path: Path) -> None:
+    """A dataset recorded before a derived or report-only feature existed
+    (sherlearn.features.OPTIONAL) resumes; its new episodes leave that key out; any other
+    difference is still refused."""
+    from sherlearn.features import OPTIONAL
+
+    root = tmp_path / "old"
+    old = {k: v for k, v in dataset_features().items() if k not in OPTIONAL}
+    w = EpisodeWriter.create(root, REPO, features=old)
+    for fr in frames(5):
+        w.add_frame({k: v for k, v in fr.items() if k not in OPTIONAL}, "task 0")
+    w.save_episode({"seed": 0})
+    w.finalize()
+    write(root, [4], resume=True)  # frames carry every feature of today
+    ds = load_dataset(root, REPO)
+    assert ds.meta.total_episodes == 2 and len(ds) == 9
+    assert not OPTIONAL & set(ds.meta.features)
+    bad = dataset_features()
+    bad["observation.tip_force"] = {**bad["observation.tip_force"], "shape": (7,)}
+    with pytest.raises(DatasetError, match="cannot resume"):
+        EpisodeWriter.resume(root, REPO, features=bad)

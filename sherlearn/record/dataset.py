@@ -66,7 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
-from sherlearn.features import lerobot_features
+from sherlearn.features import OPTIONAL, lerobot_features
 from sherlearn.record.staging import (
     INFO,
     SNAPSHOT_FILES,
@@ -457,6 +457,7 @@ class EpisodeWriter:
         self._prefetch_enabled = prefetch
         self._held: list[dict[str, Any]] = []  # frames added while the dataset reopens
         self._all_features = dict(feats)
+        self._drop = frozenset(OPTIONAL - set(feats))  # optional features this dataset lacks
         self._stage = Stage(root)
         self._broken = False  # a save failed half-way: lerobot's state is not the disk's
 
@@ -512,6 +513,9 @@ class EpisodeWriter:
             raise DatasetError(f"cannot resume {root}: {_damage_message(root, state)}")
         info = _info(root)
         want = features if features is not None else dataset_features()
+        # features added since the dataset was recorded, derived or report-only: its new
+        # episodes go on without them (every other difference is refused)
+        want = {k: v for k, v in want.items() if k in info["features"] or k not in OPTIONAL}
         problems = []
         if int(info["fps"]) != int(fps):
             problems.append(f"fps: dataset {info['fps']}, asked {fps}")
@@ -611,6 +615,8 @@ class EpisodeWriter:
 
     def add_frame(self, frame: Mapping[str, NDArray[Any]], task: str) -> None:
         """Append one frame (every feature key, float32; images HWC uint8) to the episode."""
+        if self._drop:
+            frame = {k: v for k, v in frame.items() if k not in self._drop}
         if self._ds is None and self._next is not None and self._next[0].is_alive():
             from lerobot.datasets.feature_utils import validate_frame
 
