@@ -172,18 +172,54 @@ def read_dataset_columns(root: Path, keys: tuple[str, ...] = METRIC_COLUMNS
     return out
 
 
+CONDITION_COLUMN = "sherlearn.condition"
+"""The per-frame string feature holding its episode's condition as JSON (written by
+:class:`sherlearn.record.EpisodeWriter`): data columns are what lerobot's own edit tools
+(``lerobot-edit-dataset`` delete, split, merge) carry over, with their episodes renumbered."""
+
+
+def read_column_conditions(root: Path) -> dict[int, dict[str, Any]]:
+    """Conditions per episode from the :data:`CONDITION_COLUMN` of the data files (the first
+    non-empty value of each episode); empty for a dataset without that column."""
+    import pyarrow.parquet as pq
+
+    feats = read_info(root).get("features", {})
+    if CONDITION_COLUMN not in feats:
+        return {}
+    out: dict[int, dict[str, Any]] = {}
+    for f in sorted((root / "data").glob("**/*.parquet")):
+        if CONDITION_COLUMN not in pq.read_schema(f).names:
+            continue
+        table = pq.read_table(f, columns=["episode_index", CONDITION_COLUMN])
+        eps = table.column("episode_index").to_pylist()
+        for ep, text in zip(eps, table.column(CONDITION_COLUMN).to_pylist(), strict=True):
+            if int(ep) in out or not text:
+                continue
+            try:
+                cond = json.loads(text)
+            except ValueError:
+                raise DatasetError(f"{f}: the {CONDITION_COLUMN} of episode {ep} is not JSON"
+                                   ) from None
+            if isinstance(cond, dict):
+                out[int(ep)] = cond
+    return out
+
+
 def read_episode_conditions(root: Path) -> dict[int, dict[str, Any]]:
-    """Conditions per episode: sherlearn.record.read_conditions where the recorder is in this
-    build; else an empty mapping (the report groups all the dataset's episodes together)."""
+    """Conditions per episode: from the data's :data:`CONDITION_COLUMN` (it survives
+    lerobot's edit tools), else from ``meta/sherlearn.json`` (datasets recorded before it, via
+    sherlearn.record.read_conditions); an episode known to neither has none (the report then
+    groups it by its dataset)."""
+    conds = read_column_conditions(root)
     try:
         from sherlearn.record import read_conditions
     except ImportError:
-        return {}
+        return conds
     try:
-        conds = read_conditions(root) or {}
-    except (FileNotFoundError, KeyError, ValueError):
-        return {}
-    return {int(k): dict(v or {}) for k, v in conds.items()}
+        side = read_conditions(root) or {}
+    except (FileNotFoundError, KeyError, ValueError, DatasetError):
+        side = {}
+    return {**{int(k): dict(v or {}) for k, v in side.items()}, **conds}
 
 
 def load_dataset_episodes(root: Path) -> list[ReportEpisode]:
