@@ -104,7 +104,13 @@ SAFETY_FEATURES: tuple[Feature, ...] = (
     Feature("safety.correction", ("right", "left"), "m/s (weighted)",
             "|W J (q_dot - q_dot_free)|: applied motion vs the nominal's unconstrained tracking"),
     Feature("safety.fault", ("right", "left"), "code",
-            "0 ok; 1 bad command; 2 stale force; 3 solver failure; 4 infeasible"),
+            "0 ok; 1 bad command; 2 stale reading; 3 solver failure; 4 infeasible; "
+            "5 guards relaxed"),
+    Feature("safety.guards", ("right", "left"), "bitmask",
+            "guards that bound the command: 1 sclera, 2 retina, 4 tip force, 8 near-retina "
+            "speed, 16 insertion, 32 port acceleration (sherlearn.safety.guards.GUARD_NAMES)"),
+    Feature("safety.retracting", ("right", "left"), "0/1",
+            "the operator's named retract command was on (minimum insertion lifted)"),
 )
 
 FEATURES: tuple[Feature, ...] = OBSERVATION_FEATURES + (ACTION_FEATURE,) + SAFETY_FEATURES

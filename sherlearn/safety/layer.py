@@ -371,6 +371,8 @@ class PairReport:
             "safety.barrier_active": np.array([r.barrier_active, lf.barrier_active], dtype=f32),
             "safety.correction": np.array([r.correction, lf.correction], dtype=f32),
             "safety.fault": np.array([int(r.fault), int(lf.fault)], dtype=f32),
+            "safety.guards": np.array([r.guards, lf.guards], dtype=f32),
+            "safety.retracting": np.array([r.retracting, lf.retracting], dtype=f32),
         }
 
 
