@@ -272,7 +272,7 @@ def test_log_lines_for_events_faults_and_force_limit(tmp_path: Path) -> None:
     info, warn = fox.LOG_LEVELS["info"], fox.LOG_LEVELS["warning"]
     assert lines == [
         (info, "attempt 0 starts (seed 5, mode bmac): t"),
-        (warn, "left arm: stale force reading (the arm is stopped)"),
+        (warn, "left arm: stale reading (safety fault 2)"),
         (warn, "right sclera force 128.1 mN: over the 120 mN limit"),  # tick 3: force first
         (info, "left arm: fault cleared"),
         (info, "right sclera force 0.0 mN: back under the 120 mN limit"),

@@ -73,8 +73,9 @@ _TICK_FIELDS = {
 }
 JOINT_NAMES = [f"{arm}_{j}" for arm in ("right", "left") for j in JOINTS]
 SCLERA_LIMIT_MN = 120.0  # the paper's safe limit (DESIGN.md section 2)
-FAULTS = {0: "fault cleared", 1: "bad command", 2: "stale force reading", 3: "solver failure",
-          4: "infeasible constraints", -1: "fault code not a number"}  # safety.fault codes
+FAULTS = {0: "fault cleared", 1: "bad command", 2: "stale reading", 3: "solver failure",
+          4: "infeasible", 5: "guards relaxed",
+          -1: "fault code not a number"}  # safety.fault codes (sherlearn.features)
 _LOGGED_OBSERVATION = tuple(f for f in OBSERVATION_FEATURES
                             if getattr(f, "copy_of", None) is None)
 """Observation features written to ``/observation``: those that copy another are rebuilt."""
@@ -280,8 +281,8 @@ class SessionLog:
         for i, arm in enumerate(fox.ARMS):
             code = int(faults[i]) if math.isfinite(faults[i]) else -1
             if code != self._fault[i]:
-                self.message(f"{arm} arm: {FAULTS.get(code, f'fault {code}')}"
-                             + (" (the arm is stopped)" if code else ""),
+                what = FAULTS.get(code, "unknown code")
+                self.message(f"{arm} arm: {what}" + (f" (safety fault {code})" if code else ""),
                              "warning" if code else "info", name="sherlearn.safety", t_ns=t_ns)
                 self._fault[i] = code
 
