@@ -59,7 +59,7 @@ def layout() -> dict[str, Any]:
         _series("/safety.afc_active.left_x", "AFC left x", LEFT, lineStyle="dotted"),
         _series("/safety.fault.right", "fault code right", "#9467bd"),
         _series("/safety.fault.left", "fault code left", "#8c564b"),
-    ], minYValue=0, maxYValue=4.5)
+    ], minYValue=0, maxYValue=5.5)
     three_d = {
         "foxglovePanelTitle": "tools and eye (/tf)",
         "followTf": "world", "followMode": "follow-pose",
