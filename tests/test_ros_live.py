@@ -446,7 +446,9 @@ def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: 
     assert 0.9 < settled <= 1.005 and ratio <= 1.06, fast
     assert SCLERA_LIMIT_N * 1e3 - 20 < signed["force_max_mN"] < SCLERA_LIMIT_N * 1e3 + 15, signed
     log = (world.tmp / "standin.log").read_text()
-    assert "ignoring unsigned commands on /eyerobot2/desiredTipVelocities from /rogue" in log, log
+    # logged once per sending node: whichever of the rogue's two command topics arrives first
+    assert re.search(r"ignoring unsigned commands on /eyerobot2/desiredTipVelocities(Angular)? "
+                     r"from /rogue", log), log
     assert "from /rogue (a claimed name): bad mac" in log, log
     assert "dropping resets on /sherlearn/reset from /rogue" in log, log
 
