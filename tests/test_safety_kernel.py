@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ROBOTS
 from sherlearn.safety import kernel
-from sherlearn.safety.guards import GuardConfig, GuardInput, guard_rows
+from sherlearn.safety.guards import GuardConfig, GuardInput, guard_rows, redundant
 from sherlearn.safety.qp import build_joint_qp, joint_bounds, solve_joint_qp
 
 DT = 0.01
@@ -83,6 +83,8 @@ def test_prepare_is_the_definition(case) -> None:
         assert (lb > ub + 1e-12).any()
         return
     G, h, groups = guard_rows(jac, g, CFG, DT, twist)
+    keep = ~redundant(G, h, lb, ub)
+    G, h, groups = G[keep], h[keep], groups[keep]
     if not guards_on:
         G, h, groups = G[:0], h[:0], groups[:0]
     assert rows == G.shape[0]

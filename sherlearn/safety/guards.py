@@ -357,3 +357,11 @@ def guard_rows(jac: Array, g: GuardInput, cfg: GuardConfig, dt: float, desired: 
     groups = np.concatenate([np.full(p[0].shape[0], i, dtype=np.intp)
                              for i, p in zip(ids, parts, strict=True)])
     return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), groups
+
+
+def redundant(G: Array, h: Array, lb: Array, ub: Array) -> NDArray[np.bool_]:
+    """Rows ``G q_dot <= h`` that no ``q_dot`` inside the joint bounds ``lb <= q_dot <= ub``
+    can violate (``h >= sum |G_ij| max(|lb_j|, |ub_j|)``). Dropping them leaves the QP's
+    solution as it is; the safety layer does, to spare the solver."""
+    reach = np.abs(G) @ np.maximum(np.abs(lb), np.abs(ub))
+    return np.asarray(h >= reach)

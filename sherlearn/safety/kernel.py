@@ -220,7 +220,29 @@ def prepare(q: Array, force: Array, desired: Array, weights: Array, limits: Arra
         P[i, i] += s[S_DAMPING]
     if s[S_GUARDS] == 0.0:
         return 0
-    return _guards(jac, force, desired, s, g, G, upper, groups)
+    rows = _guards(jac, force, desired, s, g, G, upper, groups)
+    return _drop_redundant(G, upper, lower, groups, rows)
+
+
+@numba.njit(cache=True)
+def _drop_redundant(G: Array, upper: Array, lower: Array, groups: IntArray, rows: int) -> int:
+    """sherlearn.safety.guards.redundant: drop rows no velocity inside the joint bounds can
+    reach (the QP's solution is the same; only the solver's work shrinks). Returns the rows
+    kept, compacted in order."""
+    kept = 0
+    for r in range(rows):
+        reach = 0.0
+        for i in range(5):
+            reach += abs(G[r, i]) * max(abs(lower[i]), abs(upper[i]))
+        if upper[5 + r] >= reach:
+            continue
+        if kept != r:
+            for i in range(5):
+                G[kept, i] = G[r, i]
+            upper[5 + kept] = upper[5 + r]
+            groups[kept] = groups[r]
+        kept += 1
+    return kept
 
 
 @numba.njit(cache=True)
@@ -256,6 +278,33 @@ def finish(x: Array, jac: Array, P: Array, G: Array, upper: Array, lower: Array,
         err = weights * (jac @ (qd - free))
         correction = math.sqrt(err @ err)
     return qd, applied, rate_x, rate_y, guards, correction
+
+
+@numba.njit(cache=True)
+def command_check(nominal: Array, max_lin: float, max_ang: float) -> int:
+    """0: a command; 1: a non-finite value; 2: a component out of range (|v| > max_lin on the
+    linear, |w| > max_ang on the angular three)."""
+    for i in range(6):
+        if not math.isfinite(nominal[i]):
+            return 1
+    for i in range(6):
+        if abs(nominal[i]) > (max_lin if i < 3 else max_ang):
+            return 2
+    return 0
+
+
+@numba.njit(cache=True)
+def fill_state(g: Array, step_x: float, step_y: float, rate_x: float, rate_y: float,
+               prev_x: float, prev_y: float, pose: Array, tip_force: Array) -> None:
+    """The guard state vector (layout G_*) from the layer's per-arm memory and the reading."""
+    g[G_STEP], g[G_STEP + 1] = step_x, step_y
+    g[G_RATE], g[G_RATE + 1] = rate_x, rate_y
+    g[G_RATE_PREV], g[G_RATE_PREV + 1] = prev_x, prev_y
+    for i in range(3):
+        g[G_TIP_POS + i] = pose[i, 3]
+        g[G_TIP_FORCE + i] = tip_force[i]
+        for j in range(3):
+            g[G_TIP_ROT + 3 * i + j] = pose[i, j]
 
 
 @numba.njit(cache=True)

@@ -313,16 +313,17 @@ class ArmSafety:
         return ""
 
     def _bad_command(self, nominal: Array) -> str:
-        """Why ``nominal`` is not a command, or "" when it is one."""
-        if nominal.shape != (6,) or not kernel.all_finite(nominal):
-            return (f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
-                    f"{nominal.shape}" + ("" if nominal.shape != (6,) else
-                                          " with non-finite values"))
-        big = max(abs(float(x)) for x in nominal[:3]), max(abs(float(x)) for x in nominal[3:])
-        if big[0] > self._max_lin or big[1] > self._max_ang:
-            return (f"nominal twist out of range: |v| {big[0]:.3g} m/s, |w| {big[1]:.3g} rad/s "
-                    f"(bounds {self._max_lin:g} m/s, {self._max_ang:g} rad/s)")
-        return ""
+        """Why ``nominal`` is not a command, or "" when it is one (checked compiled)."""
+        if nominal.shape == (6,):
+            code = kernel.command_check(nominal, self._max_lin, self._max_ang)
+            if code == 0:
+                return ""
+            if code == 2:
+                lin, ang = float(np.abs(nominal[:3]).max()), float(np.abs(nominal[3:]).max())
+                return (f"nominal twist out of range: |v| {lin:.3g} m/s, |w| {ang:.3g} rad/s "
+                        f"(bounds {self._max_lin:g} m/s, {self._max_ang:g} rad/s)")
+        return (f"nominal twist must be 6 finite floats (m/s, rad/s), got shape "
+                f"{nominal.shape}" + ("" if nominal.shape != (6,) else " with non-finite values"))
 
     def _guard_state(self, fx: float, fy: float, stamp: float, reading: ArmInput,
                      t_s: float) -> None:
@@ -337,17 +338,12 @@ class ArmSafety:
             self._step_n = (0.0, 0.0)
         if prev is None or stamp > prev[2]:
             self._prev_force = (fx, fy, stamp)
-        g = self._buf.state
-        g[kernel.G_STEP], g[kernel.G_STEP + 1] = self._step_n
-        g[kernel.G_RATE:kernel.G_RATE + 2] = self._rates[:2]
-        g[kernel.G_RATE_PREV:kernel.G_RATE_PREV + 2] = self._rates[2:]
-        pose = np.asarray(reading.tip_pose, dtype=float)
-        g[kernel.G_TIP_POS:kernel.G_TIP_POS + 3] = pose[:3, 3]
-        g[kernel.G_TIP_ROT:kernel.G_TIP_ROT + 9] = pose[:3, :3].ravel()
         tip = np.asarray(reading.tip_force, dtype=float)
         if not t_s - reading.tip_stamp_s <= self.config.stale_after_s:
             tip = _UNKNOWN3  # an old tip force is no tip force: the speed cap holds everywhere
-        g[kernel.G_TIP_FORCE:kernel.G_TIP_FORCE + 3] = tip
+        r = self._rates
+        kernel.fill_state(self._buf.state, self._step_n[0], self._step_n[1], r[0], r[1], r[2],
+                          r[3], np.asarray(reading.tip_pose, dtype=float), tip)
 
 
 @dataclass(frozen=True)
