@@ -282,6 +282,34 @@ def test_log_lines_for_events_faults_and_force_limit(tmp_path: Path) -> None:
     ]
 
 
+def test_record_logs_the_scene_and_images(tmp_path: Path) -> None:
+    """`sherlearn record --video` itself logs the tool, base and eye frames and one image per
+    dataset frame, at the robot's clock."""
+    from sherlearn.record.session import Controls, RecordConfig, record_session
+
+    log = tmp_path / "s.mcap"
+    try:
+        res = record_session(RecordConfig(root=tmp_path / "d", episodes=1, episode_time_s=0.1,
+                                          fps=50, video=True, video_size=(32, 32),
+                                          progress=False, log_path=log),
+                             controls=Controls(keyboard=False))
+    except Exception as err:  # noqa: BLE001
+        if "offscreen rendering failed" in str(err):
+            pytest.skip("no EGL offscreen rendering on this machine")
+        raise
+    assert res.saved == [0]
+    tf = [json.loads(m.data) for _, _, m in _messages(log, (fox.TF_TOPIC,))]
+    frames = {t["child_frame_id"] for d in tf for t in d["transforms"]}
+    assert len(tf) == 10 and frames == {"right/tool", "left/tool", "right/base", "left/base",
+                                        "eye", fox.IMAGE_FRAME}
+    imgs = _messages(log, (fox.IMAGE_TOPIC, "/right/sclera_force"))
+    at = {m.log_time for _, ch, m in imgs if ch.topic == fox.IMAGE_TOPIC}
+    ticks = [m.log_time for _, ch, m in imgs if ch.topic != fox.IMAGE_TOPIC]
+    assert len(at) == 5 and at == set(ticks[::2])  # 50 fps of a 100 Hz loop
+    times = [json.loads(m.data)["time_s"] for _, ch, m in imgs if ch.topic != fox.IMAGE_TOPIC]
+    np.testing.assert_allclose(np.diff(ticks), np.diff(times) * 1e9, atol=1)
+
+
 # ---------------------------------------------------------------------------- the layout
 LAYOUT = REPO / "foxglove" / "sherlearn_layout.json"
 

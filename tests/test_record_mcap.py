@@ -19,6 +19,7 @@ from sherlearn.record.convert import convert_log  # noqa: E402
 from sherlearn.record.foxglove_msgs import TOPICS as FOX_TOPICS  # noqa: E402
 from sherlearn.record.mcap_log import read_session, schemas  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
+from sherlearn.report.sources import CONDITION_COLUMN  # noqa: E402
 
 TICK_TOPICS = ("/observation", "/action", "/safety", "/right/sclera_force",
                "/left/sclera_force", "/joint_state")
@@ -89,8 +90,10 @@ def test_convert_round_trip_is_exact(session: tuple[Path, Path], tmp_path: Path)
     b = load_dataset(out).hf_dataset.with_format("numpy")
     assert len(a) == len(b) == 80
     for key in a.column_names:
-        np.testing.assert_array_equal(np.stack(a[key]), np.stack(b[key]), err_msg=key)
+        if key != CONDITION_COLUMN:  # the episode's condition, said differently: below
+            np.testing.assert_array_equal(np.stack(a[key]), np.stack(b[key]), err_msg=key)
     ca, cb = read_conditions(root), read_conditions(out)
+    assert {json.loads(t)["source"] for t in b[CONDITION_COLUMN]} == {"sherlearn convert"}
     for i in (0, 1):
         for k in ("mode", "posture", "operator", "seed", "safety", "task"):
             assert ca[i][k] == cb[i][k]

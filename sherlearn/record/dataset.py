@@ -89,6 +89,14 @@ SIDECAR_FORMAT = 1
 DEFAULT_REPO_ID = "sherlearn/demos"
 DEFAULT_ROBOT_TYPE = "sher_pair"
 MICROSCOPE_KEY = "observation.images.microscope"
+CONDITION_KEY = "sherlearn.condition"
+"""A string feature that :meth:`EpisodeWriter.create` adds: each frame holds its episode's
+condition as JSON (the same text on every frame, written at save time). lerobot's edit tools
+(``lerobot-edit-dataset`` delete, split, merge) keep data columns with their episodes and drop
+``meta/sherlearn.json``, so this is where ``sherlearn report`` finds conditions after an edit;
+lerobot's policies ignore the column (not an ``observation.*`` or ``action`` key) and its stats
+skip strings."""
+CONDITION_FEATURE: dict[str, Any] = {"dtype": "string", "shape": (1,), "names": None}
 _LEROBOT_DEFAULT_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 #: ``data_files_size_in_mb`` of state-only datasets: below any file's size, so lerobot's rotation
 #: rule (``size + expected >= limit``) puts every episode in files of its own.
@@ -467,8 +475,12 @@ class EpisodeWriter:
                robot_type: str = DEFAULT_ROBOT_TYPE, use_video: bool = False, *,
                features: dict[str, dict[str, Any]] | None = None,
                video_size: tuple[int, int] = (480, 480), checkpoint_every: int = 1,
-               fast_save: bool = True, prefetch: bool = False) -> EpisodeWriter:
-        """A new, empty dataset at ``root`` (which must not exist, or be an empty folder)."""
+               fast_save: bool = True, prefetch: bool = False,
+               condition_column: bool = True) -> EpisodeWriter:
+        """A new, empty dataset at ``root`` (which must not exist, or be an empty folder).
+
+        ``condition_column``: add :data:`CONDITION_KEY` (each episode's condition on its
+        frames, as well as in the sidecar)."""
         root = Path(root)
         if root.exists() and (not root.is_dir() or any(root.iterdir())):
             raise DatasetError(f"{root} already exists; pass --resume to append to it, or "
@@ -482,6 +494,8 @@ class EpisodeWriter:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         feats = features if features is not None else dataset_features(use_video, video_size)
+        if condition_column:
+            feats = {**feats, CONDITION_KEY: CONDITION_FEATURE}
         ds = LeRobotDataset.create(
             repo_id=repo_id, fps=fps, root=root, features=feats, robot_type=robot_type,
             use_videos=use_video,
@@ -522,7 +536,10 @@ class EpisodeWriter:
         if info.get("robot_type") != robot_type:
             problems.append(f"robot type: dataset {info.get('robot_type')!r}, asked "
                             f"{robot_type!r}")
-        if diff := feature_mismatch(info["features"], want):
+        # the condition column is the writer's own, whichever way (datasets from before it
+        # keep their conditions in the sidecar only)
+        if diff := feature_mismatch(_without(info["features"], CONDITION_KEY),
+                                    _without(want, CONDITION_KEY)):
             problems.append("features: " + "; ".join(diff))
         if problems:
             raise DatasetError(f"cannot resume {root}: " + "; ".join(problems))
@@ -617,6 +634,8 @@ class EpisodeWriter:
         """Append one frame (every feature key, float32; images HWC uint8) to the episode."""
         if self._drop:
             frame = {k: v for k, v in frame.items() if k not in self._drop}
+        if CONDITION_KEY in self._all_features and CONDITION_KEY not in frame:
+            frame = {**frame, CONDITION_KEY: ""}  # type: ignore[dict-item]  # filled at save
         if self._ds is None and self._next is not None and self._next[0].is_alive():
             from lerobot.datasets.feature_utils import validate_frame
 
@@ -646,6 +665,7 @@ class EpisodeWriter:
         ds = self._open()
         index = self.num_episodes
         cond = json.loads(json.dumps(dict(condition), default=_json_default))
+        self._fill_condition(ds, cond)
         test_hook(f"save episode {index}")
         with _defer_sigint():
             try:
@@ -659,6 +679,18 @@ class EpisodeWriter:
             if len(self._pending) >= self._checkpoint_every:
                 self._checkpoint()
         return index
+
+    def _fill_condition(self, ds: LeRobotDataset, cond: Mapping[str, Any]) -> None:
+        """Every buffered frame's :data:`CONDITION_KEY`: the episode's condition as JSON."""
+        if CONDITION_KEY not in self._all_features:
+            return
+        buf = getattr(getattr(ds, "writer", None), "episode_buffer", None)
+        if not isinstance(buf, dict) or not isinstance(buf.get(CONDITION_KEY), list):
+            raise DatasetError(f"cannot write the {CONDITION_KEY} column: lerobot "
+                               "0.6.1's episode buffer is not there (pip install "
+                               "'lerobot==0.6.1')")
+        text = json.dumps(cond, sort_keys=True)
+        buf[CONDITION_KEY] = [text] * len(buf[CONDITION_KEY])
 
     def discard_episode(self) -> int:
         """Drop the frames of the current episode; returns how many were dropped."""
@@ -746,6 +778,10 @@ class EpisodeWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.finalize()
+
+
+def _without(feats: Mapping[str, Any], key: str) -> dict[str, Any]:
+    return {k: v for k, v in feats.items() if k != key}
 
 
 def _require_stage_hooks() -> None:

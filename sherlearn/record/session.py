@@ -189,6 +189,7 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
     """Record ``cfg.episodes`` episodes; see the module docstring for the loop."""
     from tqdm import tqdm
 
+    from sherlearn.record.foxglove_msgs import scene_of
     from sherlearn.record.mcap_log import SessionLog
     from sherlearn.rollout import iterate, make_frame
 
@@ -213,7 +214,8 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
         result.log_path = cfg.log_path or cfg.default_log_path()
         log = SessionLog(result.log_path, dt, {
             "dataset_fps": cfg.fps, "repo_id": cfg.repo_id, "robot_type": cfg.robot_type,
-            "dataset_root": str(cfg.root), "features": dataset_features()})
+            "dataset_root": str(cfg.root), "features": dataset_features()},
+            scene=scene_of(env))
     operator = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed, dt))
     before_step = getattr(operator, "before_step", None)
     if controls.listening:
@@ -245,11 +247,13 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
             bar = tqdm(total=env.max_steps, desc=f"episode {index} (seed {seed})", unit="tick",
                        leave=False, disable=not cfg.progress, mininterval=0.25)
             tick = 0
+            clock = float(info.get("time_s", 0.0))  # the robot's clock at the observation [s]
             for tick, (o, action, step_info) in enumerate(iterate(env, operator, obs,
                                                                    before_step)):
                 frame: dict[str, Any] = make_frame(o, action, step_info["safety"])
                 if log:
-                    log.log_tick(frame, tick, tick * dt)
+                    log.log_tick(frame, tick, clock, image if tick % stride == 0 else None)
+                clock = float(step_info.get("time_s", clock + dt))
                 if tick % stride == 0:
                     if image is not None:
                         frame[MICROSCOPE_KEY] = image
