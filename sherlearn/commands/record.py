@@ -61,7 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="MCAP log file (default <root>.logs/session-<UTC>.mcap)")
     p.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
     p.add_argument("--no-keyboard", action="store_true", help="do not listen for keys")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (one per episode: episode k/N, simulated seconds "
+                   "against the time limit, 100%% of its length when it ends)")
     p.add_argument("--checkpoint-every", type=positive_int, default=1,
                    help="commit the dataset every N episodes (1: a kill loses only the "
                    "episode in progress; default 1)")

@@ -161,6 +161,10 @@ class RecordResult:
     recovered: list[str] = field(default_factory=list)
 
 
+BAR_FORMAT = ("{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
+              "[{elapsed}<{remaining}, {rate_noinv_fmt}{postfix}]")
+
+
 def make_env(cfg: RecordConfig) -> Any:
     """The simulated pair for ``cfg`` (unwrapped VesselFollowingEnv)."""
     if cfg.video:
@@ -244,8 +248,12 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
             in_episode = True
             image = _render(env) if cfg.video else None
             peak = [0.0, 0.0]
-            bar = tqdm(total=env.max_steps, desc=f"episode {index} (seed {seed})", unit="tick",
-                       leave=False, disable=not cfg.progress, mininterval=0.25)
+            # one bar per episode: which of this session's, and simulated seconds of its limit;
+            # an episode that ends sooner (success, a key) closes at 100 % of its own length
+            bar = tqdm(total=env.max_steps, unit="s", unit_scale=dt, bar_format=BAR_FORMAT,
+                       desc=f"episode {len(result.saved) + 1}/{cfg.episodes} (index {index}, "
+                       f"seed {seed})", leave=False, disable=not cfg.progress,
+                       mininterval=0.25)
             tick = 0
             clock = float(info.get("time_s", 0.0))  # the robot's clock at the observation [s]
             for tick, (o, action, step_info) in enumerate(iterate(env, operator, obs,
@@ -270,8 +278,10 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
                 controls.poll(attempt, tick)
                 if controls.events["exit_early"]:
                     break
-            bar.close()
             ticks = tick + 1
+            bar.total = bar.n = ticks
+            bar.refresh()
+            bar.close()
             if controls.events["rerecord_episode"]:
                 writer.discard_episode()
                 in_episode = False
