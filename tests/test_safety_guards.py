@@ -87,11 +87,12 @@ def _far_from_retina(q: np.ndarray) -> GuardConfig:
 
 
 @settings(max_examples=3000, deadline=None, suppress_health_check=list(HealthCheck))
-@given(plants_and_states())
-def test_sclera_force_one_tick_later_is_under_the_limit_for_every_plant(case) -> None:
+@given(plants_and_states(), st.sampled_from(["relax", "relax", "stop"]))
+def test_sclera_force_one_tick_later_is_under_the_limit_for_every_plant(case, on_infeasible) -> None:
     (k, c, bias, noise0, noise1, model, q, depth, force, v_prev, v_prev2, dist_rate,
      twist) = case
-    arm = ArmSafety(ROBOT, SafetyConfig(mode=SafetyMode.BARRIER, guards=_far_from_retina(q)), DT)
+    arm = ArmSafety(ROBOT, SafetyConfig(mode=SafetyMode.BARRIER, guards=_far_from_retina(q),
+                                        on_infeasible=on_infeasible), DT)
     # the plant's last tick, as the FBG saw it
     step_true = k * DT * v_prev + c * (v_prev - v_prev2) + dist_rate * DT
     prev_read = force - step_true + bias + noise0
@@ -106,13 +107,14 @@ def test_sclera_force_one_tick_later_is_under_the_limit_for_every_plant(case) ->
         # and it stays in the invariant polygon: the guarantee holds again at the next tick
         assert np.all(polygon_normals() @ nxt <= GuardConfig().invariant_apothem_n + 1e-9)
     elif rep.fault is Fault.GUARDS_RELAXED:
+        assert on_infeasible == "relax"
         # no motion certifies the tick: the least-violating one, joint limits still hard
         assert np.all(np.abs(qd) <= ROBOT.qd_max + 1e-9)
         q_next = q + qd * DT
         assert np.all(q_next <= ROBOT.q_soft_max + 1e-9)
         assert np.all(q_next >= ROBOT.q_soft_min - 1e-9)
-    else:
-        assert rep.fault is Fault.INFEASIBLE and np.all(qd == 0.0)  # joint bounds crossed
+    else:  # joint bounds crossed, or infeasible guards with on_infeasible="stop"
+        assert rep.fault is Fault.INFEASIBLE and np.all(qd == 0.0)
 
 
 @st.composite
