@@ -28,8 +28,9 @@ the largest sclera forces (true, from the physics, and as the FBG read them) and
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -143,6 +144,30 @@ def _hostile(name: str, rng: np.random.Generator, dt: float, b: Array) -> Callab
                      f"{', '.join(SCENARIOS + HOSTILE)}")
 
 
+def _drive(env: Any, scenarios: Iterable[str], ticks_per_scenario: int, reset_every: int,
+           seed: int) -> Iterator[tuple[str, dict[str, Array], dict[str, Any]]]:
+    """Each scenario's stream through ``env.step``, the env reset (a fresh seed) every
+    ``reset_every`` ticks: yields (scenario, observation, info) per tick."""
+    rng = np.random.default_rng(seed)
+    for name in scenarios:
+        gen = None
+        for k in range(ticks_per_scenario):
+            if k % reset_every == 0:
+                env.reset(seed=int(rng.integers(0, 2**31 - 1)))
+                gen = scenario(name, rng, env.params.sim.control_dt_s)
+            assert gen is not None
+            obs, _, _, _, info = env.step(gen(k).astype(np.float32))
+            yield name, obs, info
+
+
+def _scenario_done(res: StressResult, name: str, sc_max: dict[str, float], mode: str,
+                   progress: bool) -> None:
+    res.per_scenario[name] = {f"max_{a}_mN": v for a, v in sc_max.items()}
+    if progress:
+        print(f"  {mode:8s} {name:10s} max right {sc_max['right']:.1f} mN, "
+              f"left {sc_max['left']:.1f} mN", flush=True)
+
+
 @dataclass
 class StressResult:
     mode: str
@@ -167,33 +192,28 @@ def run_stress(
     res = StressResult(mode)
     over = {"right": 0, "left": 0}
     q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
-    rng = np.random.default_rng(seed)
-    for name in scenarios:
-        sc_max = {"right": 0.0, "left": 0.0}
-        gen = None
-        for k in range(ticks_per_scenario):
-            if k % reset_every == 0:
-                env.reset(seed=int(rng.integers(0, 2**31 - 1)))
-                gen = scenario(name, rng, env.params.sim.control_dt_s)
-            assert gen is not None
-            obs, _, _, _, info = env.step(gen(k).astype(np.float32))
-            rep = info["safety"]
-            res.ticks += 1
-            for i, arm in enumerate(("right", "left")):
-                true = float(np.linalg.norm(info["true_sclera_force"][arm])) * 1e3
-                read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2])) * 1e3
-                res.max_true_force_mN[arm] = max(res.max_true_force_mN[arm], true)
-                res.max_read_force_mN[arm] = max(res.max_read_force_mN[arm], read)
-                sc_max[arm] = max(sc_max[arm], true)
-                over[arm] += true > 120.0
-                q = env.sim.reading(arm).q
-                res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
-                                       float(np.max(q_min - q)))
-                res.faults += int(rep[arm].fault) != 0
-        res.per_scenario[name] = {f"max_{a}_mN": v for a, v in sc_max.items()}
-        if progress:
-            print(f"  {mode:8s} {name:10s} max right {sc_max['right']:.1f} mN, "
-                  f"left {sc_max['left']:.1f} mN", flush=True)
+    sc_max = {"right": 0.0, "left": 0.0}
+    last = None
+    for name, obs, info in _drive(env, scenarios, ticks_per_scenario, reset_every, seed):
+        if name != last:
+            if last is not None:
+                _scenario_done(res, last, sc_max, mode, progress)
+            sc_max, last = {"right": 0.0, "left": 0.0}, name
+        rep = info["safety"]
+        res.ticks += 1
+        for i, arm in enumerate(("right", "left")):
+            true = float(np.linalg.norm(info["true_sclera_force"][arm])) * 1e3
+            read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2])) * 1e3
+            res.max_true_force_mN[arm] = max(res.max_true_force_mN[arm], true)
+            res.max_read_force_mN[arm] = max(res.max_read_force_mN[arm], read)
+            sc_max[arm] = max(sc_max[arm], true)
+            over[arm] += true > 120.0
+            q = env.sim.reading(arm).q
+            res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
+                                   float(np.max(q_min - q)))
+            res.faults += int(rep[arm].fault) != 0
+    if last is not None:
+        _scenario_done(res, last, sc_max, mode, progress)
     res.pct_over_120 = {a: 100.0 * over[a] / max(res.ticks, 1) for a in over}
     res.joint_excess = max(res.joint_excess, 0.0)
     return res
@@ -234,45 +254,37 @@ def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenari
     eye = sim.params.eye
     res = PlantStress()
     q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
-    rng = np.random.default_rng(seed)
     worst = 0.0
-    for name in scenarios:
-        gen = None
-        for k in range(ticks_per_scenario):
-            if k % reset_every == 0:
-                env.reset(seed=int(rng.integers(0, 2**31 - 1)))
-                gen = scenario(name, rng, env.params.sim.control_dt_s)
-            assert gen is not None
-            obs, _, _, _, info = env.step(gen(k).astype(np.float32))
-            res.ticks += 1
-            centre = sim.data.xpos[sim.eye_body]
-            for i, arm in enumerate(("right", "left")):
-                true = float(np.linalg.norm(info["true_sclera_force"][arm]))
-                read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2]))
-                res.max_true_n[arm] = max(res.max_true_n[arm], true)
-                res.max_read_n[arm] = max(res.max_read_n[arm], read)
-                res.over_true[arm] += true > limit_n
-                res.over_read[arm] += read > limit_n
-                if true > worst:
-                    worst, res.worst = true, f"{name} ({arm})"
-                a = sim.arms[arm]
-                tip = sim.data.site_xpos[a.tip_site]
-                gap = eye.retina_radius_m - float(np.linalg.norm(tip - centre)) - eye.tip_radius_m
-                res.min_retina_gap_m[arm] = min(res.min_retina_gap_m[arm], gap)
-                res.max_tip_force_n[arm] = max(res.max_tip_force_n[arm],
-                                               float(np.linalg.norm(sim.tip_force_world(arm))))
-                depth = float(sim.data.qpos[a.ins_q])
-                rng_d = res.depth_range_m[arm]
-                rng_d[0], rng_d[1] = min(rng_d[0], depth), max(rng_d[1], depth)
-                q = sim.reading(arm).q
-                res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
-                                       float(np.max(q_min - q)))
-                rep = info["safety"][arm]
-                if rep.fault:
-                    res.faults[rep.fault.name] = res.faults.get(rep.fault.name, 0) + 1
-                for j, gname in enumerate(GUARD_NAMES):
-                    if rep.guards >> j & 1:
-                        res.guards[gname] = res.guards.get(gname, 0) + 1
+    for name, obs, info in _drive(env, scenarios, ticks_per_scenario, reset_every, seed):
+        res.ticks += 1
+        centre = sim.data.xpos[sim.eye_body]
+        for i, arm in enumerate(("right", "left")):
+            true = float(np.linalg.norm(info["true_sclera_force"][arm]))
+            read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2]))
+            res.max_true_n[arm] = max(res.max_true_n[arm], true)
+            res.max_read_n[arm] = max(res.max_read_n[arm], read)
+            res.over_true[arm] += true > limit_n
+            res.over_read[arm] += read > limit_n
+            if true > worst:
+                worst, res.worst = true, f"{name} ({arm})"
+            a = sim.arms[arm]
+            tip = sim.data.site_xpos[a.tip_site]
+            gap = eye.retina_radius_m - float(np.linalg.norm(tip - centre)) - eye.tip_radius_m
+            res.min_retina_gap_m[arm] = min(res.min_retina_gap_m[arm], gap)
+            res.max_tip_force_n[arm] = max(res.max_tip_force_n[arm],
+                                           float(np.linalg.norm(sim.tip_force_world(arm))))
+            depth = float(sim.data.qpos[a.ins_q])
+            rng_d = res.depth_range_m[arm]
+            rng_d[0], rng_d[1] = min(rng_d[0], depth), max(rng_d[1], depth)
+            q = sim.reading(arm).q
+            res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
+                                   float(np.max(q_min - q)))
+            rep = info["safety"][arm]
+            if rep.fault:
+                res.faults[rep.fault.name] = res.faults.get(rep.fault.name, 0) + 1
+            for j, gname in enumerate(GUARD_NAMES):
+                if rep.guards >> j & 1:
+                    res.guards[gname] = res.guards.get(gname, 0) + 1
     res.joint_excess = max(res.joint_excess, 0.0)
     return res
 
