@@ -217,3 +217,11 @@ def test_eye_registration_is_the_scene_at_home() -> None:
     for arm in ("right", "left"):
         assert np.allclose(sim.world_to_base(arm, centre), GuardConfig().eye_center_base_m,
                            atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [{"on_infeasible": "pause"}, {"max_command": (0.0, 1.0)}])
+def test_bad_safety_config_is_a_clear_error(bad) -> None:
+    from sherlearn.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=next(iter(bad))):
+        SafetyConfig(**bad)
