@@ -144,7 +144,7 @@ def _hostile(name: str, rng: np.random.Generator, dt: float, b: Array) -> Callab
                      f"{', '.join(SCENARIOS + HOSTILE)}")
 
 
-def _drive(env: Any, scenarios: Iterable[str], ticks_per_scenario: int, reset_every: int,
+def _streams(env: Any, scenarios: Iterable[str], ticks_per_scenario: int, reset_every: int,
            seed: int) -> Iterator[tuple[str, dict[str, Array], dict[str, Any]]]:
     """Each scenario's stream through ``env.step``, the env reset (a fresh seed) every
     ``reset_every`` ticks: yields (scenario, observation, info) per tick."""
@@ -194,7 +194,7 @@ def run_stress(
     q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
     sc_max = {"right": 0.0, "left": 0.0}
     last = None
-    for name, obs, info in _drive(env, scenarios, ticks_per_scenario, reset_every, seed):
+    for name, obs, info in _streams(env, scenarios, ticks_per_scenario, reset_every, seed):
         if name != last:
             if last is not None:
                 _scenario_done(res, last, sc_max, mode, progress)
@@ -255,7 +255,7 @@ def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenari
     res = PlantStress()
     q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
     worst = 0.0
-    for name, obs, info in _drive(env, scenarios, ticks_per_scenario, reset_every, seed):
+    for name, obs, info in _streams(env, scenarios, ticks_per_scenario, reset_every, seed):
         res.ticks += 1
         centre = sim.data.xpos[sim.eye_body]
         for i, arm in enumerate(("right", "left")):
