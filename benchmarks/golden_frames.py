@@ -36,9 +36,14 @@ def record(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
     while not done:
         if hasattr(pol, "before_step"):
             pol.before_step(env)
-        obs, reward, term, trunc, _ = env.step(pol(obs))
+        obs, reward, term, trunc, info = env.step(pol(obs))
         done = term or trunc
-        for k, v in {**obs, "reward": np.atleast_1d(reward)}.items():
+        extra = {"reward": np.atleast_1d(reward),
+                 "info.true_sclera_force": np.concatenate(
+                     [info["true_sclera_force"][a] for a in ("right", "left")]),
+                 "info.time_s": np.atleast_1d(info["time_s"]),
+                 **info["safety"].features()}
+        for k, v in {**obs, **extra}.items():
             frames.setdefault(k, []).append(np.asarray(v).ravel())
     return {k: np.array(v) for k, v in frames.items()}
 
@@ -62,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         for e, d in episodes.items():
             keys = [k for k in d if f"{e}/{k}" in old]  # keys added since are not compared
             ok = bool(keys) and all(old[f"{e}/{k}"].shape == d[k].shape
-                                    and np.array_equal(old[f"{e}/{k}"], d[k]) for k in keys)
+                                    and np.array_equal(old[f"{e}/{k}"], d[k], equal_nan=True)
+                                    for k in keys)
             same += ok
             new = sorted(set(d) - set(keys))
             print(f"{e}: {'identical' if ok else 'DIFFERENT'} ({len(d['reward'])} frames, "
