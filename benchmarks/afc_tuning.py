@@ -14,17 +14,17 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from stress import scenario
 
-from sherlearn.env.vessel_env import VesselFollowingEnv
+from sherlearn.env.factory import make_env
 from sherlearn.safety import AfcConfig, SafetyConfig, SafetyLayer
-from sherlearn.safety.stress import scenario
 
 TICKS = 800
 SCENARIO = "random"
 
 
 def run(k_f: float, gamma: float) -> tuple[float, float, float, float]:
-    env = VesselFollowingEnv(safety="paper", time_limit_s=1e9)
+    env = make_env(safety="paper", time_limit_s=1e9)
     cfg = SafetyConfig(afc=AfcConfig(k_f=k_f, gamma=gamma))
     env.safety = SafetyLayer("paper", 0.01, cfg)
     env.loop.safety = env.safety

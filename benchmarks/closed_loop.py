@@ -99,11 +99,11 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
     """(closed-loop ticks/s, its real-time factor, bare mj_step steps/s, gym-aloha's rate),
     timed in turns: one of our episodes, ``chunk_s`` of bare ``mj_step``, ``chunk_s`` of
     gym-aloha, and again; a shared machine's drifting speed then weighs on all three alike."""
-    from sherlearn.env.sim import SimPair
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.env.factory import make_env
+    from sherlearn.robot.sim.pair import SimPair
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = VesselFollowingEnv()
+    env = make_env()
     pol = ScriptedSurgeon()
     sim = SimPair()
     m, d = sim.model, sim.data
@@ -125,7 +125,7 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
     finally:
         peer.close()
     rate = ticks / busy
-    return rate, rate * env.params.sim.control_dt_s, steps / bare, peer.rate()
+    return rate, rate * env.control_dt_s, steps / bare, peer.rate()
 
 
 ALOHA_SNIPPET = r"""

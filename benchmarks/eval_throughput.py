@@ -3,7 +3,7 @@
 ours: sherlearn.evaluate.run_jobs over 2 worker processes (rollout + metrics + traces), as
       ``sherlearn eval --workers 2`` runs them.
 peer: the same seeded episodes, one after another in this process, with the shared rollout
-      (sherlearn.rollout.run_episode) and nothing else.
+      (sherlearn.robot.runner.run_episode) and nothing else.
 
 Prints ``ours=... peer=... ratio=...`` in episodes per minute (wall clock), and the CPU
 seconds per episode of each: on a shared machine (other jobs on the same 2 cores) the wall-clock
@@ -33,16 +33,16 @@ def main() -> int:
     ap.add_argument("--time-limit-s", type=float, default=60.0)
     args = ap.parse_args()
 
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.env.factory import make_env
     from sherlearn.evaluate import make_jobs, resolve_policy, run_jobs
-    from sherlearn.rollout import run_episode
+    from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     policy = resolve_policy("scripted")
     jobs = make_jobs(policy, args.episodes, seed=0, time_limit_s=args.time_limit_s)
 
     t0, c0 = time.perf_counter(), time.process_time()
-    env = VesselFollowingEnv(safety="barrier", time_limit_s=args.time_limit_s)
+    env = make_env(safety="barrier", time_limit_s=args.time_limit_s)
     sim_s = 0.0
     for job in jobs:
         sim_s += run_episode(env, ScriptedSurgeon(), seed=job.seed).completion_time_s

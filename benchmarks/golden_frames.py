@@ -22,11 +22,11 @@ import numpy as np
 
 
 def record(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.env.factory import make_env
     from sherlearn.teleop.operators import make_operator
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = VesselFollowingEnv(safety=safety)
+    env = make_env(safety=safety)
     pol = ScriptedSurgeon() if name == "scripted" else make_operator(name, "standing", seed=seed)
     obs, _ = env.reset(seed=seed)
     if hasattr(pol, "reset"):

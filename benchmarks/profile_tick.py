@@ -33,7 +33,7 @@ def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[
 
 
 class _Mujoco:
-    """sherlearn.env.sim's view of the mujoco module, with mj_step timed."""
+    """sherlearn.robot.sim.pair's view of the mujoco module, with mj_step timed."""
 
     def __init__(self, mujoco: Any, acc: dict[str, float]) -> None:
         self._m = mujoco
@@ -49,11 +49,11 @@ def main() -> int:
     args = ap.parse_args()
     import mujoco
 
-    import sherlearn.env.sim as simmod
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    import sherlearn.robot.sim.pair as simmod
+    from sherlearn.env.factory import make_env
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = VesselFollowingEnv()
+    env = make_env()
     pol = ScriptedSurgeon()
     acc: dict[str, float] = {}
     stages = (

@@ -137,7 +137,7 @@ def session(tmp: Path, episodes: int = 2) -> tuple[float, float]:
     ticks = len(load_dataset(cfg.root))
     env = make_env(cfg)
     op = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed,
-                                                  env.params.sim.control_dt_s))
+                                                  env.control_dt_s))
     t0, bare_ticks = time.perf_counter(), 0
     for seed in range(episodes):  # the seeds record_session used: cfg.seed + episode index
         obs, _ = env.reset(seed=cfg.seed + seed)

@@ -7,7 +7,7 @@ from an observation to the command computed from it (policy + safety layer + pub
 one-way transport latency publish -> subscriber callback over loopback TCP (a subscriber in the
 same process on the signed command topic, matched in order), beside rospy.Rate's achieved rate
 measured in the same run (the peer DESIGN.md section 7 says drops ticks once behind), and what
-signing a command costs (HMAC-SHA256, sherlearn.ros.auth).
+signing a command costs (HMAC-SHA256, sherlearn.robot.ros.auth).
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ def main() -> None:
     import tempfile
     from pathlib import Path
 
-    from sherlearn.ros.auth import KEY_FILE_ENV, new_key_file
-    from sherlearn.ros.node import RosCore
+    from sherlearn.robot.ros.auth import KEY_FILE_ENV, new_key_file
+    from sherlearn.robot.ros.node import RosCore
 
     with RosCore() as core, tempfile.TemporaryDirectory() as tmp:
         os.environ[KEY_FILE_ENV] = str(new_key_file(Path(tmp) / "command.key"))
@@ -47,11 +47,11 @@ def main() -> None:
 
 
 def run(uri: str, seconds: float) -> None:
-    from sherlearn.robot_factory import make_env
-    from sherlearn.ros import auth, msgs
+    from sherlearn.env.factory import make_env
+    from sherlearn.robot.ros import auth, msgs
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = make_env("ros", time_limit_s=seconds, master_uri=uri, connect_timeout_s=30)
+    env = make_env(robot="ros", time_limit_s=seconds, master_uri=uri, ros={"connect_timeout_s": 30})
     pair = env.backend
     rospy = pair._rospy
     recv: list[float] = []

@@ -41,10 +41,10 @@ class Reading:
 
 
 def record_inputs(seed: int = 0) -> list[tuple[np.ndarray, dict[str, Reading], float]]:
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.env.factory import make_env
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = VesselFollowingEnv()
+    env = make_env()
     pol = ScriptedSurgeon()
     obs, _ = env.reset(seed=seed)
     out = []
@@ -128,7 +128,7 @@ def time_mink(n: int = 2000) -> np.ndarray | None:
         import mujoco
     except ImportError:
         return None
-    from sherlearn.env.sim import scene_path
+    from sherlearn.robot.sim.pair import scene_path
 
     spec = mujoco.MjSpec.from_file(str(scene_path().parent / "sher.xml"))
     spec.delete(spec.body("sleeve_ins"))

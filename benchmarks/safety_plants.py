@@ -1,6 +1,6 @@
 """The barrier guarantee over randomised plants: 20+ plants drawn over the stated set
-(sherlearn.safety.guards.PlantSet; drawn by sherlearn.safety.stress.sample_plant), each with
-10^4 ticks of hostile streams (sherlearn.safety.stress: SCENARIOS + HOSTILE), in barrier mode,
+(sherlearn.safety.guards.PlantSet; drawn by benchmarks/stress.py.sample_plant), each with
+10^4 ticks of hostile streams (benchmarks/stress.py: SCENARIOS + HOSTILE), in barrier mode,
 with paper mode on the same plants and streams as the peer.
 
 Prints one row per plant (port stiffness and damping, orbit x, bias; max true and FBG sclera
@@ -18,8 +18,7 @@ import sys
 import time
 
 import numpy as np
-
-from sherlearn.safety.stress import HOSTILE, SCENARIOS, run_plant_stress, sample_plant
+from stress import HOSTILE, SCENARIOS, run_plant_stress, sample_plant
 
 STREAMS = SCENARIOS + HOSTILE
 

@@ -1,6 +1,6 @@
 """Figures of the hostile-command stress run (10^5 ticks per mode) for barrier and paper modes.
 
-Scenarios in sherlearn/safety/stress.py: random at full speed, constant lateral push,
+Scenarios in benchmarks/stress.py: random at full speed, constant lateral push,
 oscillation, NaN bursts, the left arm shoving the eye while the right pushes.
 The barrier's promise (<= 120 mN, joints in limits) is asserted in tests/test_safety_stress.py;
 this script reports both modes side by side. The peer is the paper's own law (paper mode).
@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from sherlearn.safety.stress import SCENARIOS, run_stress
+from stress import SCENARIOS, run_stress
 
 
 def main() -> int:

@@ -23,7 +23,7 @@ CONDITIONS = (("bmac", "sitting"), ("bmac", "standing"), ("bmat", "sitting"), ("
 
 
 def run_trial(env, mode: str, posture: str, k: int) -> dict:
-    from sherlearn.rollout import run_episode
+    from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.operators import make_operator
 
     op = make_operator(mode, posture, seed=1000 + k)

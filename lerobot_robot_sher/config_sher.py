@@ -38,7 +38,7 @@ class SherRosConfig(RobotConfig):  # type: ignore[misc]
     Attributes:
         safety: as for ``sher_sim``.
         master_uri: the ROS master ("": ``$ROS_MASTER_URI`` or http://127.0.0.1:11311).
-        key_file: the command key shared with the robot side ("": sherlearn.ros.auth's default).
+        key_file: the command key shared with the robot side ("": sherlearn.robot.ros.auth's default).
         observe_safety: as for ``sher_sim``.
     """
 

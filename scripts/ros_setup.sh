@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up the ROS 1 pieces of the real-robot path (sherlearn.ros), idempotently, on Debian:
+# Set up the ROS 1 pieces of the real-robot path (sherlearn.robot.ros), idempotently, on Debian:
 #   1. Debian's ROS 1 packages (roscore, rospy and the message packages), apt-get, if missing;
 #   2. rospy's pure-Python dependencies from PyPI into .venv (rospkg catkin-pkg pyyaml netifaces);
 #   3. a folder .venv/ros1 holding links to only the ROS packages of Debian's dist-packages, and a

@@ -286,20 +286,20 @@ _ENVS: dict[tuple[str, float, bool], Any] = {}
 def _env(safety: str, time_limit_s: float, render: bool) -> Any:
     key = (safety, time_limit_s, render)
     if key not in _ENVS:
-        from sherlearn.env.vessel_env import VesselFollowingEnv
+        from sherlearn.env.factory import make_env
 
-        _ENVS[key] = VesselFollowingEnv(safety=safety, time_limit_s=time_limit_s,
-                                        render_mode="rgb_array" if render else None)
+        _ENVS[key] = make_env(safety=safety, time_limit_s=time_limit_s,
+                              render_mode="rgb_array" if render else None)
     return _ENVS[key]
 
 
 @contextlib.contextmanager
 def robot_env(robot: str, safety: str, time_limit_s: float, **kw: Any) -> Iterator[Any]:
-    """Run this process's episodes on ``robot`` (``sherlearn.robot_factory.make_env``) instead
+    """Run this process's episodes on ``robot`` (``sherlearn.env.factory.make_env``) instead
     of a fresh simulator; the environment is closed (robots at zero velocity) on exit."""
-    from sherlearn.robot_factory import make_env
+    from sherlearn.env.factory import make_env
 
-    env = make_env(robot, safety=safety, time_limit_s=time_limit_s, **kw)
+    env = make_env(robot=robot, safety=safety, time_limit_s=time_limit_s, **kw)
     key = (safety, time_limit_s, False)
     _ENVS[key] = env
     try:
@@ -331,7 +331,7 @@ def _stack(frames: list[dict[str, NDArray[np.float32]]]) -> dict[str, NDArray[np
 
 def run_job(job: EpisodeJob) -> EpisodeResult:
     """Run one episode and compute its metrics (in a worker or in this process)."""
-    from sherlearn.rollout import run_episode
+    from sherlearn.robot.runner import run_episode
 
     t0 = time.perf_counter()
     env = _env(job.safety, job.time_limit_s, job.video_path is not None)
@@ -423,7 +423,7 @@ def _pool_context() -> Any:
     if "torch" not in sys.modules:
         return mp.get_context("fork")
     ctx = mp.get_context("forkserver")
-    preload = ["sherlearn.evaluate", "sherlearn.env.vessel_env", "sherlearn.rollout", "torch"]
+    preload = ["sherlearn.evaluate", "sherlearn.env.vessel_env", "sherlearn.robot.runner", "torch"]
     preload += [m for m in ("sherlearn.policies.loader",) if m in sys.modules]
     ctx.set_forkserver_preload(preload)
     return ctx

@@ -216,7 +216,7 @@ def arm_metrics(columns: Mapping[str, Any], arm: str) -> ArmMetrics:
 
 
 def columns_from_trace(trace: Any) -> dict[str, Array]:
-    """An :class:`~sherlearn.rollout.EpisodeTrace` as dataset-named columns.
+    """An :class:`~sherlearn.robot.runner.EpisodeTrace` as dataset-named columns.
 
     The trace keeps the right tool's tip force as a norm only; it becomes the right arm's
     ``observation.tip_force`` x component (the norm is what the metric reads).
@@ -271,7 +271,7 @@ def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
     """Per-episode metrics of an EpisodeTrace or of a dataset episode's columns.
 
     Args:
-        source: an :class:`~sherlearn.rollout.EpisodeTrace`, or a mapping of column name to
+        source: an :class:`~sherlearn.robot.runner.EpisodeTrace`, or a mapping of column name to
             per-sample array (dataset feature names; see the module docstring).
         outcome: trial outcome that the columns do not hold (``seed``, ``success``,
             ``completion_time_s``, ``pins_touched``, ``retina_contacts``,

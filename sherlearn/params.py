@@ -144,13 +144,20 @@ class SensorParams:
     """[E] insertion-depth estimate noise."""
 
 
+CONTROL_RATE_HZ = 100
+"""[V] the SHER command loop (ROS), for every backend: the one place the rate is written."""
+CONTROL_DT_S = 1.0 / CONTROL_RATE_HZ
+PHYSICS_DT_S = 0.001
+"""MuJoCo's step: 1 kHz, ten per control tick."""
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Rates of the simulation."""
 
-    physics_dt_s: float = 0.001
+    physics_dt_s: float = PHYSICS_DT_S
     """Physics at 1 kHz."""
-    control_dt_s: float = 0.01
+    control_dt_s: float = CONTROL_DT_S
     """[V] SHER command loop at 100 Hz (ROS)."""
     episode_time_s: float = 60.0
     """Time limit of one trial."""

@@ -8,7 +8,7 @@ import gymnasium as gym
 
 import sherlearn.env  # noqa: F401 - registers the environment
 from sherlearn.record import EpisodeWriter
-from sherlearn.rollout import run_episode
+from sherlearn.robot.runner import run_episode
 from sherlearn.teleop.scripted import ScriptedSurgeon
 
 

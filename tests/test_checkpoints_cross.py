@@ -189,7 +189,7 @@ def test_dataset_without_environment_state_trains_and_evaluates(tmp_path: Path) 
     """A recording from before ``observation.environment_state``: sherlearn's trainer reads
     ``observation.sclera_force`` as before and eval runs the result."""
     from sherlearn.record import EpisodeWriter, dataset_features
-    from sherlearn.rollout import run_episode
+    from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     root = tmp_path / "old_demos"

@@ -49,7 +49,7 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     simulator's truth at each logged observation kept beside."""
     from sherlearn.record.operators import OperatorSpec, make_operator
     from sherlearn.record.session import RecordConfig, make_env
-    from sherlearn.rollout import iterate, make_frame
+    from sherlearn.robot.runner import iterate, make_frame
 
     cfg = RecordConfig(root=tmp_path_factory.mktemp("fx") / "d", video=True,
                        video_size=(48, 48), episode_time_s=0.25)
@@ -58,7 +58,7 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         env.render()
     except Exception as err:  # noqa: BLE001 - no EGL here
         pytest.skip(f"no offscreen rendering ({err})")
-    dt = float(env.params.sim.control_dt_s)
+    dt = float(env.control_dt_s)
     op = make_operator("scripted", OperatorSpec("bmat", "sitting", 0, dt))
     path = cfg.root.parent / "s.mcap"
     truth: list[dict[str, Any]] = []

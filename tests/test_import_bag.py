@@ -12,7 +12,7 @@ import pytest
 from sherlearn.errors import DatasetError
 from sherlearn.features import lerobot_features
 from sherlearn.importers import TopicMap, import_paths, read_bag
-from sherlearn.ros.config import default_topics
+from sherlearn.robot.ros.config import default_topics
 
 N = 60  # messages per topic, 100 Hz
 DT_NS = 10_000_000

@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sherlearn.env.sim import SimPair
 from sherlearn.kinematics import SherKinematics, adjoint, adjoint_inv, hat, twist_exp
 from sherlearn.params import ARMS, ROBOTS
+from sherlearn.robot.sim.pair import SimPair
 
 TOL_JAC_FD = 1e-6  # central differences, h = 1e-6: truncation ~h^2, rounding ~1e-10/h
 TOL_MJ = 1e-9  # same model, same geometry: only float rounding of the MJCF angles

@@ -28,7 +28,6 @@ from lerobot.teleoperators import TeleoperatorConfig, make_teleoperator_from_con
 import lerobot_env_sher  # noqa: E402, F401 - registers --env.type=sher
 import lerobot_robot_sher  # noqa: E402, F401 - registers --robot.type=sher_sim / sher_ros
 import lerobot_teleoperator_sher  # noqa: E402, F401 - registers --teleop.type=sher_*
-from sherlearn.env.sim import SimPair  # noqa: E402
 from sherlearn.errors import ConfigError, SafetyBypassError  # noqa: E402
 from sherlearn.features import state_index  # noqa: E402
 from sherlearn.lerobot_plugins.robot import (  # noqa: E402
@@ -37,6 +36,7 @@ from sherlearn.lerobot_plugins.robot import (  # noqa: E402
     observation_names,
     unflatten,
 )
+from sherlearn.robot.sim.pair import SimPair  # noqa: E402
 from sherlearn.safety import Fault, SafetyLayer  # noqa: E402
 from sherlearn.safety.command import SafeCommand  # noqa: E402
 

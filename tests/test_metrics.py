@@ -15,7 +15,7 @@ from sherlearn.metrics import (
     episode_metrics,
     rising_edges,
 )
-from sherlearn.rollout import EpisodeTrace
+from sherlearn.robot.runner import EpisodeTrace
 
 
 def _columns(n: int = 100) -> dict[str, np.ndarray]:

@@ -104,7 +104,7 @@ os.environ["HF_HUB_OFFLINE"] = "1"
 from pathlib import Path
 from sherlearn import cli
 from sherlearn.record.session import RecordConfig, make_env
-import sherlearn.rollout, sherlearn.record.mcap_log, tqdm
+import sherlearn.robot.runner, sherlearn.record.mcap_log, tqdm
 import lerobot.datasets.lerobot_dataset
 import numpy as np
 env = make_env(RecordConfig(root=Path("unused"), episode_time_s=0.1))

@@ -1,4 +1,4 @@
-"""Signed commands (sherlearn.ros.auth): what the robot side accepts, and the key's handling.
+"""Signed commands (sherlearn.robot.ros.auth): what the robot side accepts, and the key's handling.
 No ROS needed: the verifier reads messages by attribute, so plain namespaces stand in."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sherlearn.errors import ConfigError
-from sherlearn.ros import auth
+from sherlearn.robot.ros import auth
 
 KEY = bytes(range(32))
 TOPIC = "/eyerobot2/desiredTipVelocities/signed"

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from sherlearn.errors import ConfigError, RobotConnectionError, SafetyBypassError
-from sherlearn.ros.config import ArmTopics, RosPairConfig, default_topics
-from sherlearn.ros.watchdog import Watchdog
+from sherlearn.robot.ros.config import ArmTopics, RosPairConfig, default_topics
+from sherlearn.robot.ros.watchdog import Watchdog
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,7 +33,7 @@ needs_rospy = pytest.mark.skipif(not has_rospy(), reason="rospy not installed "
 
 
 def test_import_sherlearn_does_not_import_rospy() -> None:
-    code = ("import sys, sherlearn, sherlearn.ros, sherlearn.ros.config, sherlearn.robot_factory,"
+    code = ("import sys, sherlearn, sherlearn.robot.ros, sherlearn.robot.ros.config, sherlearn.env.factory,"
             " sherlearn.importers; print('rospy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
@@ -115,7 +115,7 @@ def test_a_loop_stall_does_not_restart_the_readings_age() -> None:
 
 def test_apply_publishes_nothing_but_zero_on_readings_older_than_the_bound() -> None:
     """Whatever the watchdog thread did, apply checks the ages just before publishing."""
-    from sherlearn.ros.backend import RosPair
+    from sherlearn.robot.ros.backend import RosPair
 
     clock, published, zeros = FakeClock(), [], []
     pair = RosPair.__new__(RosPair)
@@ -155,7 +155,7 @@ def test_watchdog_trips_on_a_silent_master() -> None:
 def test_client_publishes_commands_only_from_a_verified_command() -> None:
     """RosPair._publish (the only publisher of commands, which signs them) is called only by
     _publish_checked, which apply alone calls after verify, and by _publish_zero."""
-    tree = ast.parse((ROOT / "sherlearn/ros/backend.py").read_text())
+    tree = ast.parse((ROOT / "sherlearn/robot/ros/backend.py").read_text())
 
     def callers(name: str) -> set[str]:
         out = set()
@@ -170,7 +170,7 @@ def test_client_publishes_commands_only_from_a_verified_command() -> None:
     assert callers("_publish") == {"_publish_checked", "_publish_zero"}
     assert callers("_publish_checked") == {"apply"}
     assert callers("sign") == {"_publish"}
-    from sherlearn.ros.backend import RosPair
+    from sherlearn.robot.ros.backend import RosPair
 
     pair = RosPair.__new__(RosPair)
     zeros = []
@@ -182,7 +182,7 @@ def test_client_publishes_commands_only_from_a_verified_command() -> None:
 
 @needs_rospy
 def test_messages_round_trip_in_si() -> None:
-    from sherlearn.ros import msgs
+    from sherlearn.robot.ros import msgs
 
     rng = np.random.default_rng(0)
     for frame in ("body", "base"):
@@ -206,8 +206,8 @@ def test_messages_round_trip_in_si() -> None:
 @needs_rospy
 def test_unreachable_master_is_a_clear_error_within_the_timeout(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    from sherlearn.ros.backend import RosPair
-    from sherlearn.ros.node import free_port
+    from sherlearn.robot.ros.backend import RosPair
+    from sherlearn.robot.ros.node import free_port
 
     monkeypatch.setenv("SHERLEARN_ROS_KEY", "00" * 32)
 
@@ -220,7 +220,7 @@ def test_unreachable_master_is_a_clear_error_within_the_timeout(
 
 @needs_rospy
 def test_standin_without_master_exits_2_with_one_line(tmp_path: Path) -> None:
-    from sherlearn.ros.node import free_port
+    from sherlearn.robot.ros.node import free_port
 
     uri = f"http://127.0.0.1:{free_port()}"
     out = subprocess.run([sys.executable, "-m", "sherlearn", "standin", "--master-uri", uri,
@@ -240,7 +240,7 @@ def test_every_reading_the_client_uses_has_an_age() -> None:
 
     from sherlearn.kinematics import SherKinematics
     from sherlearn.params import ARMS, ROBOTS
-    from sherlearn.ros.backend import RosPair
+    from sherlearn.robot.ros.backend import RosPair
 
     pair = RosPair.__new__(RosPair)
     pair.config = RosPairConfig(master_uri="http://127.0.0.1:1")
@@ -262,7 +262,7 @@ def test_every_reading_the_client_uses_has_an_age() -> None:
 
 
 def test_ros_addresses_default_to_loopback() -> None:
-    from sherlearn.ros.node import node_address
+    from sherlearn.robot.ros.node import node_address
 
     assert node_address("http://127.0.0.1:11311", {}) == "127.0.0.1"
     assert node_address("http://localhost:11311", {}) == "127.0.0.1"
@@ -282,7 +282,7 @@ def test_a_remote_master_binds_the_interface_that_routes_to_it() -> None:
     route, never 0.0.0.0 (every interface) nor loopback."""
     import socket
 
-    from sherlearn.ros.node import node_address
+    from sherlearn.robot.ros.node import node_address
 
     addr = node_address("http://192.0.2.200:11311", {})  # TEST-NET-1: routed, never answered
     assert addr not in ("0.0.0.0", "") and not addr.startswith("127.")
@@ -293,7 +293,7 @@ def test_a_remote_master_binds_the_interface_that_routes_to_it() -> None:
 @needs_rospy
 def test_rospy_binds_only_the_chosen_address() -> None:
     """rospy binds 0.0.0.0 for any non-loopback ROS_IP; ensure_node makes it bind one address."""
-    code = ("import rosgraph.network as n; from sherlearn.ros.node import _bind_only; "
+    code = ("import rosgraph.network as n; from sherlearn.robot.ros.node import _bind_only; "
             "print(n.get_bind_address()); _bind_only('10.1.2.3'); print(n.get_bind_address())")
     env = {k: v for k, v in os.environ.items() if k not in ("ROS_IP", "ROS_HOSTNAME")}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -1,4 +1,4 @@
-"""The robot side's own limits (sherlearn.ros.gate): speed and sclera force, on the gate's
+"""The robot side's own limits (sherlearn.robot.ros.gate): speed and sclera force, on the gate's
 arithmetic and on the simulated pair driven through the gate as the stand-in drives it."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import pytest
 
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ROBOTS
-from sherlearn.ros import auth
-from sherlearn.ros.config import default_topics
-from sherlearn.ros.gate import CommandGate, RobotLimits, apply_limits, port_velocity
+from sherlearn.robot.ros import auth
+from sherlearn.robot.ros.config import default_topics
+from sherlearn.robot.ros.gate import CommandGate, RobotLimits, apply_limits, port_velocity
 
 KEY = bytes(range(32))
 KIN = SherKinematics.from_params(ROBOTS["right"])
@@ -105,7 +105,7 @@ def test_a_signed_push_on_the_simulated_eye_stops_at_the_sclera_limit(
     robot-side limit the sclera force passes 0.5 N (2.5 N measured); with it the arm stops once
     its reading passes 120 mN. The limit acts on the reading, so the force ends above it by what
     one tick at full speed and the servo's stop add: 12 mN measured, 15 mN allowed."""
-    from sherlearn.env.sim import SimPair
+    from sherlearn.robot.sim.pair import SimPair
 
     t = default_topics()["right"]
     push = [12.0 * direction[0], 12.0 * direction[1], 0.0, 0.0, 0.0, 0.0]

@@ -65,10 +65,10 @@ RECORD_FALLBACK = textwrap.dedent("""
     from pathlib import Path
     from sherlearn.errors import SherlearnError
     from sherlearn.record.session import RecordConfig, record_session
-    from sherlearn.robot_factory import make_env
+    from sherlearn.env.factory import make_env
     root, episodes, seconds, uri = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
     try:
-        env = make_env("ros", time_limit_s=seconds, master_uri=uri)
+        env = make_env(robot="ros", time_limit_s=seconds, master_uri=uri)
         try:
             cfg = RecordConfig(root=root, episodes=episodes, episode_time_s=seconds, log=False,
                                keyboard=False, progress=False)
@@ -85,9 +85,9 @@ EVAL_FALLBACK = textwrap.dedent("""
     # `sherlearn eval --robot ros`, until eval has the flag: the eval engine on make_env("ros")
     import json, sys
     from sherlearn import evaluate
-    from sherlearn.robot_factory import make_env
+    from sherlearn.env.factory import make_env
     out, episodes, seconds, uri = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-    env = make_env("ros", safety="barrier", time_limit_s=seconds, master_uri=uri)
+    env = make_env(robot="ros", safety="barrier", time_limit_s=seconds, master_uri=uri)
     try:
         evaluate._ENVS[("barrier", seconds, False)] = env
         jobs = evaluate.make_jobs(evaluate.resolve_policy("scripted"), episodes,
@@ -110,8 +110,8 @@ class World:
     """roscore + stand-in (+ an optional command probe), each its own process."""
 
     def __init__(self, tmp: Path) -> None:
-        from sherlearn.ros.auth import new_key_file
-        from sherlearn.ros.node import RosCore
+        from sherlearn.robot.ros.auth import new_key_file
+        from sherlearn.robot.ros.node import RosCore
 
         self.tmp = tmp
         self.key_file = new_key_file(tmp / "command.key")
@@ -135,8 +135,8 @@ class World:
         return p
 
     def start_probe(self) -> None:
-        from sherlearn.ros.auth import signed_topic
-        from sherlearn.ros.config import default_topics
+        from sherlearn.robot.ros.auth import signed_topic
+        from sherlearn.robot.ros.config import default_topics
 
         topics = [signed_topic(a.linear_cmd) for a in default_topics().values()]
         self.spawn([sys.executable, "-c", PROBE, str(self.probe_log), *topics], "probe.out")
@@ -243,7 +243,7 @@ def test_eval_through_ros_with_the_safety_layer(world: World) -> None:
 def test_killing_the_robot_side_stops_commanding_and_keeps_saved_episodes(
         world: World, victim: str) -> None:
     from sherlearn.record.dataset import load_dataset
-    from sherlearn.ros.config import RosPairConfig
+    from sherlearn.robot.ros.config import RosPairConfig
 
     world.start_probe()
     root = world.tmp / "demos"
@@ -303,8 +303,8 @@ RECONNECT = textwrap.dedent("""
     import sys
     import numpy as np
     from sherlearn.errors import RobotConnectionError
-    from sherlearn.robot_factory import make_env
-    env = make_env("ros", time_limit_s=600.0, master_uri=sys.argv[1], connect_timeout_s=90.0)
+    from sherlearn.env.factory import make_env
+    env = make_env(robot="ros", time_limit_s=600.0, master_uri=sys.argv[1], ros={"connect_timeout_s": 90.0})
     env.reset(seed=0)
     print("running", flush=True)
     try:
@@ -348,7 +348,7 @@ def test_reconnects_when_the_robot_node_comes_back(world: World) -> None:
 
 def test_record_command_rate_summary_format() -> None:
     """The summary line the backend prints on close (parsed by the tests above)."""
-    from sherlearn.ros.backend import RosPair
+    from sherlearn.robot.ros.backend import RosPair
 
     pair = RosPair.__new__(RosPair)
     pair.control_dt_s = 0.01
@@ -369,7 +369,7 @@ ROGUE = textwrap.dedent("""
     from geometry_msgs.msg import TwistStamped, Vector3
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
-    from sherlearn.ros import auth
+    from sherlearn.robot.ros import auth
     rospy.init_node("rogue", disable_signals=True)
     lin, ang = "/eyerobot2/desiredTipVelocities", "/eyerobot2/desiredTipVelocitiesAngular"
     plain = [rospy.Publisher(t, Vector3, queue_size=1, tcp_nodelay=True) for t in (lin, ang)]
@@ -454,12 +454,12 @@ def test_a_rogue_publisher_is_ignored_and_the_robot_keeps_its_own_limits(world: 
 
 
 RELAY_DRIVER = textwrap.dedent("""
-    # Beside the relay (sherlearn.ros.gate): send forged, then signed commands on the signed
+    # Beside the relay (sherlearn.robot.ros.gate): send forged, then signed commands on the signed
     # topic, advertise a plain publisher too (a rogue), and record what the relay forwards.
     import json, os, sys, time
     import numpy as np, rospy
     from geometry_msgs.msg import TwistStamped, Vector3
-    from sherlearn.ros import auth
+    from sherlearn.robot.ros import auth
     rospy.init_node("rogue", disable_signals=True)
     lin = "/eyerobot2/desiredTipVelocities"
     fwd = []
@@ -491,10 +491,10 @@ def test_the_relay_forwards_only_signed_commands_within_the_robots_limits(world:
     out at the speed limit, and a second publisher on the controller's topic is reported."""
     import json
 
-    from sherlearn.ros.auth import new_key_file
+    from sherlearn.robot.ros.auth import new_key_file
 
     key = new_key_file(world.tmp / "relay.key")  # not the stand-in's: it must not move
-    relay = world.spawn([sys.executable, "-m", "sherlearn.ros.gate", "--master-uri",
+    relay = world.spawn([sys.executable, "-m", "sherlearn.robot.ros.gate", "--master-uri",
                          world.core.uri, "--duration", "60", "--key-file", str(key)], "relay.log")
     phases = [["forged", [12.0, 0, 0, 0, 0, 0], 1.0], ["signed", [50.0, 0, 0, 0, 0, 0], 1.0]]
     p = world.spawn([sys.executable, "-c", RELAY_DRIVER, json.dumps(phases)],

@@ -210,7 +210,7 @@ def test_out_of_range_finite_command_is_a_bad_command(big) -> None:
 
 def test_eye_registration_is_the_scene_at_home() -> None:
     """GuardConfig's eye centre in each base frame is where assets/scene.xml puts the eye."""
-    from sherlearn.env.sim import SimPair
+    from sherlearn.robot.sim.pair import SimPair
 
     sim = SimPair()
     centre = sim.data.xpos[sim.eye_body]

@@ -9,8 +9,8 @@ import pytest
 
 import sherlearn
 import sherlearn.env  # noqa: F401
-from sherlearn.env.sim import SimPair
 from sherlearn.errors import SafetyBypassError
+from sherlearn.robot.sim.pair import SimPair
 from sherlearn.safety import SafetyLayer
 from sherlearn.safety.command import SafeCommand
 

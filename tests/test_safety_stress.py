@@ -4,7 +4,7 @@ Paper mode is run by benchmarks/safety_stress.py for the figures (it may exceed 
 the paper's robots did); here only the barrier's promise is asserted.
 """
 
-from sherlearn.safety.stress import SCENARIOS, run_stress
+from benchmarks.stress import SCENARIOS, run_stress
 
 TICKS = 100_000
 
@@ -23,9 +23,9 @@ def test_guards_hold_at_the_edges_of_the_plant_set() -> None:
     orbit at x0.5 and x2, the hostile streams designed against a one-tick barrier."""
     from dataclasses import replace
 
+    from benchmarks.stress import HOSTILE, run_plant_stress
     from sherlearn.params import AllParams
     from sherlearn.safety.guards import GuardConfig
-    from sherlearn.safety.stress import HOSTILE, run_plant_stress
 
     base = AllParams()
     cfg = GuardConfig()

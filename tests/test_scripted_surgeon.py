@@ -9,11 +9,11 @@ N_TRIALS = 50
 
 def one(seed: int) -> tuple[bool, float, float]:
     import sherlearn.env  # noqa: F401
-    from sherlearn.env.vessel_env import VesselFollowingEnv
-    from sherlearn.rollout import run_episode
+    from sherlearn.env.factory import make_env
+    from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    tr = run_episode(VesselFollowingEnv(safety="barrier"), ScriptedSurgeon(), seed=seed)
+    tr = run_episode(make_env(safety="barrier"), ScriptedSurgeon(), seed=seed)
     f = np.asarray(tr.sclera_force)
     fmax = float(max(np.hypot(f[:, 0], f[:, 1]).max(), np.hypot(f[:, 2], f[:, 3]).max()))
     return tr.success, tr.completion_time_s, fmax

@@ -1,9 +1,9 @@
-"""The simulator's compiled arithmetic (sherlearn.env.kernel) against plain numpy formulas."""
+"""The simulator's compiled arithmetic (sherlearn.robot.sim.kernel) against plain numpy formulas."""
 
 import numpy as np
 import pytest
 
-from sherlearn.env import kernel
+from sherlearn.robot.sim import kernel
 
 RNG = np.random.default_rng(7)
 K, REACH, R_RET, R_PIN = 300.0, 0.0002, 0.0056, 0.0003

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sherlearn.env.sim import SimPair
 from sherlearn.params import ARMS
+from sherlearn.robot.sim.pair import SimPair
 from sherlearn.safety import SafetyLayer
 
 DT = 0.01

@@ -252,6 +252,6 @@ def test_teleop_command_network_stream_stops_the_arm(monkeypatch, capsys) -> Non
 
 
 def test_teleop_command_keeps_simulated_surgeons_off_the_real_pair(capsys) -> None:
-    pytest.importorskip("sherlearn.robot_factory")
+    pytest.importorskip("sherlearn.env.factory")
     assert main(["teleop", "--robot", "ros", "--operator", "bmat:sitting", "--headless"]) == 2
     assert "simulated pair only" in capsys.readouterr().err

@@ -7,7 +7,7 @@ import pytest
 import sherlearn.env  # noqa: F401
 from sherlearn.env import ENV_ID
 from sherlearn.errors import ConfigError
-from sherlearn.rollout import run_episode
+from sherlearn.robot.runner import run_episode
 from sherlearn.teleop.operators import BmacOperator, BmatOperator, make_operator
 
 

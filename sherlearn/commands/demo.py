@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     import sherlearn.env  # noqa: F401 - registers the environment
     from sherlearn.errors import ConfigError
-    from sherlearn.rollout import run_episode
+    from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     if args.episodes < 1:  # for callers that build args themselves

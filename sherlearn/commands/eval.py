@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--policy", required=True, metavar="SPEC",
                    help="scripted, random, package.module:factory, a checkpoint folder, or a "
                    "simulated surgeon operator:bmat|bmac:sitting|standing")
-    from sherlearn.robot_factory import add_robot_arguments
+    from sherlearn.env.factory import add_robot_arguments
 
     add_robot_arguments(p)
     p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default 10)")

@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "right arrow = end the episode early (saved), left arrow = re-record it, esc = stop. "
         "Ctrl-C discards only the episode in progress.",
     )
-    from sherlearn.robot_factory import add_robot_arguments
+    from sherlearn.env.factory import add_robot_arguments
 
     add_robot_arguments(p)
     p.add_argument("--episodes", type=positive_int, default=1, help="episodes to save (default 1)")
@@ -106,12 +106,12 @@ def run(args: argparse.Namespace) -> int:
         check_writable(cfg.default_log_path(), "--log (default beside --root)")
     env = None
     if args.robot == "ros":
+        from sherlearn.env.factory import make_env
         from sherlearn.errors import ConfigError
-        from sherlearn.robot_factory import make_env
 
         if args.video:
             raise ConfigError("--video needs the simulated pair; drop --video with --robot ros")
-        env = make_env("ros", safety=args.safety, time_limit_s=args.episode_time_s,
+        env = make_env(robot="ros", safety=args.safety, time_limit_s=args.episode_time_s,
                        master_uri=args.master_uri)
     try:
         res = record_session(cfg, env=env)

@@ -29,8 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    from sherlearn.ros.config import RosPairConfig
-    from sherlearn.ros.standin import StandIn
+    from sherlearn.env.standin import StandIn
+    from sherlearn.robot.ros.config import RosPairConfig
 
     cfg = RosPairConfig(**({"master_uri": args.master_uri} if args.master_uri else {}),
                         key_file=args.key_file or "")

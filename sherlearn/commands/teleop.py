@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
                    help="safety-layer mode (default barrier)")
     try:
-        from sherlearn.robot_factory import add_robot_arguments
+        from sherlearn.env.factory import add_robot_arguments
     except ImportError:  # a build without the ROS backend: the simulated pair only
         pass
     else:
@@ -124,9 +124,9 @@ def run(args: argparse.Namespace) -> int:
     if robot == "sim":
         env = gym.make("sherlearn/VesselFollowing-v0", safety=args.safety).unwrapped
     else:
-        from sherlearn.robot_factory import make_env
+        from sherlearn.env.factory import make_env
 
-        env = make_env(robot, safety=args.safety, master_uri=args.master_uri)
+        env = make_env(robot=robot, safety=args.safety, master_uri=args.master_uri)
     keyboard = None
     status = None
     policy: Any

@@ -19,7 +19,7 @@ from gymnasium.envs.registration import register, registry
 ENV_ID = "sherlearn/VesselFollowing-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="sherlearn.env.vessel_env:VesselFollowingEnv")
+    register(id=ENV_ID, entry_point="sherlearn.env.factory:gym_entry")
 
 
 def __getattr__(name: str) -> Any:

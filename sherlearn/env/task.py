@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.env import kernel
-from sherlearn.env.sim import VESSELS, SimPair, Truth
-from sherlearn.params import EyeParams
+from sherlearn.params import ARMS, SCLERA_LIMIT_N, EyeParams
+from sherlearn.robot.sim import kernel
+from sherlearn.robot.sim.pair import VESSELS, SimPair, Truth
 
 Array = NDArray[np.float64]
 
@@ -150,3 +151,92 @@ class VesselTrial:
         p = p * (self.eye.retina_radius_m / max(math.sqrt(float(p @ p)), 1e-9))
         a, ab, ab2 = self._segments[vessel]
         return float(kernel.polyline_distance(p, a, ab, ab2))
+
+
+# ---------------------------------------------------------------------- task sources
+class TaskSource(Protocol):
+    """Where an environment's task comes from: the trial's target and outcome, as one dict.
+
+    :meth:`report` keys (all optional but ``task``): ``target_rel_m`` (3,) the right tool's next
+    target relative to its tip in its base frame, ``is_pin``, ``progress``, ``order``,
+    ``pins_touched``, ``retina_contacts``, ``success``, ``returned``, ``left_eye``,
+    ``tracking_error_m``, ``true_sclera_force`` (4,), ``tip_force_norm``, ``eye_rotation_rad``,
+    ``time_s``. The ROS stand-in publishes the same dict on its task topic.
+    """
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def update(self) -> dict[str, float]: ...
+
+    def report(self) -> dict[str, Any]: ...
+
+    def reward(self, events: dict[str, float]) -> float: ...
+
+
+class SimTask:
+    """The vessel-following trial scored on the simulated pair's ground truth."""
+
+    def __init__(self, sim: SimPair) -> None:
+        self.sim = sim
+        self.trial = VesselTrial(sim, sim.params.eye)
+        self._prev_dist = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.trial.reset(rng)
+        self._prev_dist = self._target_distance()
+
+    def update(self) -> dict[str, float]:
+        return self.trial.update(self.sim.truth(), self.sim.reading("right").insertion_depth)
+
+    def _target_distance(self) -> float:
+        off = self.trial.target_world() - self.sim.truth().tip_world["right"]
+        return math.sqrt(float(off @ off))
+
+    def reward(self, ev: dict[str, float]) -> float:
+        """Progress towards the target (per mm), waypoints and pins, less retina contact and
+        the true sclera force relative to the limit."""
+        dist = self._target_distance()
+        progress = (self._prev_dist - dist) * 1000.0
+        self._prev_dist = dist
+        force = (sum(float(f @ f) for f in self.sim.truth().sclera_force.values())
+                 / SCLERA_LIMIT_N**2)
+        r = progress + ev["waypoint"] + 5.0 * ev["pin"] - 5.0 * ev["wrong_pin"]
+        r -= 2.0 * ev["retina_contact"] + 0.05 * force
+        if self.trial.state.success:
+            r += 10.0
+        return float(r)
+
+    def report(self) -> dict[str, Any]:
+        st, truth, right = self.trial.state, self.sim.truth(), self.sim.reading("right")
+        target = self.sim.world_to_base("right", self.trial.target_world()) - right.tip_pose[:3, 3]
+        return {
+            "time_s": self.sim.time_s, "order": st.order, "task": vessel_order_text(st.order),
+            "target_rel_m": target, "is_pin": float(self.trial.current().is_pin),
+            "progress": st.done_fraction, "success": st.success, "returned": st.returned,
+            "left_eye": st.left_eye, "pins_touched": tuple(st.pins_touched),
+            "retina_contacts": st.retina_contacts,
+            "tracking_error_m": st.tracking_error_m[-1] if st.tracking_error_m else None,
+            "true_sclera_force": np.concatenate([truth.sclera_force[a] for a in ARMS]),
+            "tip_force_norm": float(np.linalg.norm(self.sim.tip_force_world("right"))),
+            "eye_rotation_rad": truth.eye_rotation_rad,
+        }
+
+
+class PublishedTask:
+    """The task as a robot backend publishes it (the ROS stand-in's task topic); an empty dict
+    on a real pair, where the target and outcome are unknown (NaN / False)."""
+
+    def __init__(self, backend: Any) -> None:
+        self.backend = backend
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """The backend resets its own trial (``reset_episode``)."""
+
+    def update(self) -> dict[str, float]:
+        return {}
+
+    def report(self) -> dict[str, Any]:
+        return dict(getattr(self.backend, "task", None) or {})
+
+    def reward(self, events: dict[str, float]) -> float:
+        return 0.0

@@ -1,8 +1,14 @@
-"""``sherlearn/VesselFollowing-v0``: the bimanual vessel-following trial in MuJoCo.
+"""The vessel-following trial as a gymnasium environment, over any robot backend.
+
+One class for the simulated pair and the real one: the backend (:mod:`sherlearn.robot`) gives
+readings and takes safe commands, a :class:`~sherlearn.env.task.TaskSource` gives the trial's
+target and outcome. ``sherlearn/VesselFollowing-v0`` is this class over the MuJoCo pair
+(:func:`sherlearn.env.factory.make_env`).
 
 Action: the 12-D nominal body twist (right vx..wz, then left), m/s and rad/s, *before* the safety
-layer. Every action goes through :class:`sherlearn.safety.SafetyLayer` (``safety=`` chooses its
-mode) inside :meth:`VesselFollowingEnv.step`; its report is in ``info["safety"]``.
+layer. Every action goes through :class:`sherlearn.safety.SafetyLayer` inside :meth:`step`
+(:class:`~sherlearn.robot.ControlLoop`); its report is in ``info["safety"]``. Any error inside a
+step stops the robot (``backend.stop()``) before it propagates.
 
 Observation: a dict of float32 vectors, the ``observation.*`` keys of
 :mod:`sherlearn.features` (``observation.state``, ``observation.sclera_force``, ...).
@@ -14,19 +20,19 @@ import math
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.env.sim import SimPair
-from sherlearn.env.task import VesselTrial, vessel_order_text
-from sherlearn.errors import InvalidActionError
+from sherlearn.env.observation import observation_dict
+from sherlearn.env.task import TaskSource
+from sherlearn.errors import ConfigError, InvalidActionError
 from sherlearn.features import OBSERVATION_FEATURES
-from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
-from sherlearn.robot import ControlLoop, PairObservation, observation_dict
+from sherlearn.params import ARMS, ROBOTS
+from sherlearn.robot import ControlLoop, PairObservation, RobotBackend
 from sherlearn.safety import PairReport, SafetyConfig, SafetyLayer, SafetyMode
 
 F32 = np.float32
+Obs = dict[str, NDArray[np.float32]]
 
 
 def action_bound() -> NDArray[np.float32]:
@@ -38,47 +44,37 @@ def action_bound() -> NDArray[np.float32]:
     return np.array(per_arm, dtype=F32)
 
 
-class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
-    """The trial, with the safety layer in the loop of every action.
+class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
+    """The trial on a robot backend, with the safety layer in the loop of every action.
+
+    Build it with :func:`sherlearn.env.factory.make_env` (or ``gym.make``).
 
     Args:
-        safety: ``"barrier"`` (default), ``"paper"`` or ``"off"``.
+        backend: the robot pair (:class:`~sherlearn.robot.RobotBackend`).
+        task: where the trial's target and outcome come from.
+        safety: the safety layer's mode; ``safety_config`` its other settings.
         time_limit_s: episode length before truncation.
-        physics_dt_s, control_dt_s: simulation rates (1 kHz and 100 Hz by default).
-        render_mode: ``"rgb_array"`` renders the microscope camera (needs ``MUJOCO_GL=egl``
-            on a headless machine).
-        params: the plant (eye, port, sensors); its ``sim`` rates are replaced by the rates
-            above. The safety layer never reads it.
-        safety_config: the safety layer's settings (``safety`` sets their mode).
+        render_mode: ``"rgb_array"`` renders the backend's microscope camera.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
-    def __init__(
-        self,
-        safety: str | SafetyMode = "barrier",
-        time_limit_s: float = 60.0,
-        physics_dt_s: float = 0.001,
-        control_dt_s: float = 0.01,
-        render_mode: str | None = None,
-        width: int = 480,
-        height: int = 480,
-        params: AllParams | None = None,
-        safety_config: SafetyConfig | None = None,
-    ) -> None:
+    def __init__(self, backend: RobotBackend, task: TaskSource,
+                 safety: str | SafetyMode = "barrier", time_limit_s: float = 60.0,
+                 render_mode: str | None = None, width: int = 480, height: int = 480,
+                 safety_config: SafetyConfig | None = None) -> None:
         super().__init__()
-        plant = params or AllParams()
-        self.params = AllParams(plant.eye, plant.sensors,
-                                SimParams(physics_dt_s, control_dt_s, time_limit_s))
+        self.backend = backend
+        self.task = task
+        self.control_dt_s = float(backend.control_dt_s)
+        self.time_limit_s = float(time_limit_s)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.control_dt_s)}
         self.safety_mode = SafetyMode.parse(safety)
-        self.sim = SimPair(self.params)
-        self.trial = VesselTrial(self.sim, self.params.eye)
-        self.safety = SafetyLayer(self.safety_mode, control_dt_s, safety_config)
-        self.loop = ControlLoop(self.sim, self.safety)
+        self.safety = SafetyLayer(self.safety_mode, self.control_dt_s, safety_config)
+        self.loop = ControlLoop(backend, self.safety)
         self.render_mode = render_mode
         self._size = (height, width)
-        self._renderer: mujoco.Renderer | None = None
-        self.max_steps = int(round(time_limit_s / control_dt_s))
+        self.max_steps = int(round(time_limit_s / self.control_dt_s))
         bound = action_bound()
         self.action_space = gym.spaces.Box(-bound, bound, dtype=F32)
         self.observation_space = gym.spaces.Dict({  # type: ignore[assignment]
@@ -86,106 +82,103 @@ class VesselFollowingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.floa
             for f in OBSERVATION_FEATURES
         })
         self._steps = 0
-        self._prev_dist = 0.0
+        self._t_start = 0.0
+        self._report: dict[str, Any] = {}
         self.handle_wrench = np.zeros(12, dtype=F32)
         self.pedal = np.zeros(2, dtype=F32)
 
-    # ------------------------------------------------------------------ gym API
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
-        super().reset(seed=seed)
-        sim_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self.sim.reset(seed=sim_seed)
-        self.trial.reset(self.np_random)
-        obs = self.loop.reset()
-        self._steps = 0
-        target = self.trial.target_world()
-        self._prev_dist = self._target_distance(target)
-        return self._observation(obs, target), self._info(None, {})
+    @property
+    def sim(self) -> Any:
+        """The simulated pair under this environment (an error on another backend)."""
+        from sherlearn.robot.sim.pair import SimPair
 
-    def step(
-        self, action: NDArray[np.floating]
-    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
+        if not isinstance(self.backend, SimPair):
+            raise ConfigError(f"this environment runs on {type(self.backend).__name__}, "
+                              "not the simulated pair")
+        return self.backend
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Obs, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.backend.reset_episode(int(self.np_random.integers(0, 2**31 - 1)))
+        self.task.reset(self.np_random)
+        obs = self.loop.reset()
+        self._t_start = obs.time_s
+        self._steps = 0
+        self._report = self.task.report()
+        return self._observation(obs), self._info(None, {}, obs)
+
+    def step(self, action: NDArray[np.floating]
+             ) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         arr = np.asarray(action)
-        if arr.shape != (12,):
+        if arr.shape != (12,) or not np.issubdtype(arr.dtype, np.number):
+            self.backend.stop()
             raise InvalidActionError(
-                f"action must have shape (12,): right (vx, vy, vz, wx, wy, wz) then left, in "
-                f"m/s and rad/s; got shape {arr.shape}"
-            )
-        if not np.issubdtype(arr.dtype, np.number):
-            raise InvalidActionError(f"action must be numeric, got dtype {arr.dtype}")
-        # Non-finite values pass on: the safety layer stops that arm and reports it.
-        obs, report = self.loop.tick(arr.astype(float))
+                f"action must be 12 numbers: right (vx, vy, vz, wx, wy, wz) then left, in m/s "
+                f"and rad/s; got shape {arr.shape} dtype {arr.dtype}")
+        try:  # non-finite values pass on: the safety layer stops that arm and reports it
+            obs, report = self.loop.tick(arr.astype(float))
+            events = self.task.update()
+            reward = self.task.reward(events)
+        except BaseException:
+            self.backend.stop()
+            raise
         self._steps += 1
-        truth = self.sim.truth()
-        events = self.trial.update(truth, obs.arms["right"].insertion_depth)
-        target = self.trial.target_world()  # the next waypoint, after this tick's update
-        reward = self._reward(events, truth, target)
-        st = self.trial.state
-        terminated = st.returned or st.left_eye
+        self._report = task = self.task.report()
+        terminated = bool(task.get("returned") or task.get("left_eye"))
         truncated = self._steps >= self.max_steps and not terminated
-        return (self._observation(obs, target), reward, terminated, truncated,
-                self._info(report, events))
+        return self._observation(obs), reward, terminated, truncated, self._info(report, events,
+                                                                                 obs)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.sim.model, *self._size)
-        self._renderer.update_scene(self.sim.data, camera="microscope")
-        frame: NDArray[np.uint8] = self._renderer.render()
+        render = getattr(self.backend, "render", None)
+        if render is None:
+            raise ConfigError(f"no camera on {type(self.backend).__name__}: record and eval "
+                              "without --video")
+        frame: NDArray[np.uint8] = render("microscope", *self._size)
         return frame
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.backend.close()
 
     # ------------------------------------------------------------------ helpers
     @property
     def task_text(self) -> str:
-        return vessel_order_text(self.trial.state.order)
+        return str(self._report.get("task", "follow the vessels"))
 
-    def _target_distance(self, target_world: NDArray[np.float64]) -> float:
-        off = target_world - self.sim.truth().tip_world["right"]
-        return math.sqrt(float(off @ off))
+    def _observation(self, obs: PairObservation) -> Obs:
+        task = self._report
+        target = np.asarray(task.get("target_rel_m", [math.nan] * 3), dtype=float)
+        return observation_dict(obs, target, float(task.get("is_pin", math.nan)),
+                                float(task.get("progress", math.nan)), self.handle_wrench,
+                                self.pedal)
 
-    def _reward(self, ev: dict[str, float], truth: Any, target_world: NDArray[np.float64]) -> float:
-        dist = self._target_distance(target_world)
-        progress = (self._prev_dist - dist) * 1000.0  # per mm towards the target
-        self._prev_dist = dist
-        force = sum(float(f @ f) for f in truth.sclera_force.values()) / 0.12**2
-        r = progress + ev["waypoint"] + 5.0 * ev["pin"] - 5.0 * ev["wrong_pin"]
-        r -= 2.0 * ev["retina_contact"] + 0.05 * force
-        if self.trial.state.success:
-            r += 10.0
-        return float(r)
-
-    def _observation(self, obs: PairObservation,
-                     target_world: NDArray[np.float64]) -> dict[str, NDArray[np.float32]]:
-        target_rel = (self.sim.world_to_base("right", target_world)
-                      - obs.arms["right"].tip_pose[:3, 3])
-        return observation_dict(obs, target_rel, float(self.trial.current().is_pin),
-                                self.trial.state.done_fraction, self.handle_wrench, self.pedal)
-
-    def _info(self, report: PairReport | None, events: dict[str, float]) -> dict[str, Any]:
-        st = self.trial.state
-        truth = self.sim.truth()
+    def _info(self, report: PairReport | None, events: dict[str, float],
+              obs: PairObservation) -> dict[str, Any]:
+        task = self._report
+        truth = task.get("true_sclera_force")
+        if truth is not None:
+            true_f = {"right": np.array(truth[:2], dtype=float),
+                      "left": np.array(truth[2:], dtype=float)}
+        else:  # a real pair: the FBG reading is the best there is
+            true_f = {a: np.array(obs.arms[a].sclera_force, dtype=float) for a in ARMS}
         info: dict[str, Any] = {
             "task": self.task_text,
-            "vessel_order": st.order,
-            "pins_touched": tuple(st.pins_touched),
-            "retina_contacts": st.retina_contacts,
-            "success": st.success,
-            "time_s": self.sim.time_s,
-            "true_sclera_force": {a: truth.sclera_force[a].copy() for a in ARMS},
-            "tip_force_norm": float(np.linalg.norm(self.sim.tip_force_world("right"))),
-            "eye_rotation_rad": truth.eye_rotation_rad,
+            "vessel_order": tuple(task.get("order", ())),
+            "pins_touched": tuple(task.get("pins_touched", ())),
+            "retina_contacts": int(task.get("retina_contacts", 0)),
+            "success": bool(task.get("success", False)),
+            "time_s": float(task.get("time_s", obs.time_s - self._t_start)),
+            "true_sclera_force": true_f,
+            "tip_force_norm": float(task.get("tip_force_norm", math.nan)),
+            "eye_rotation_rad": float(task.get("eye_rotation_rad", math.nan)),
             "events": events,
         }
-        if st.tracking_error_m:
-            info["tracking_error_m"] = st.tracking_error_m[-1]
+        if task.get("tracking_error_m") is not None:
+            info["tracking_error_m"] = float(task["tracking_error_m"])
         if report is not None:
             info["safety"] = report
         return info

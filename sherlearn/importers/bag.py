@@ -2,9 +2,9 @@
 
 ``rosbags.highlevel.AnyReader`` reads all of them without ROS. A topic map says which topics
 hold which arm's readings and commands; its default is the live backend's topics
-(:func:`sherlearn.ros.config.default_topics`), so a ``rosbag record`` of the real pair imports as
+(:func:`sherlearn.robot.ros.config.default_topics`), so a ``rosbag record`` of the real pair imports as
 it is. A topic map file (``sherlearn import --topic-map MAP``, YAML or JSON) overrides fields of
-:class:`~sherlearn.ros.config.ArmTopics` per arm::
+:class:`~sherlearn.robot.ros.config.ArmTopics` per arm::
 
     fps: 100                      # the dataset's frame rate (default 100, the control rate)
     task_topic: /sherlearn/task   # optional: the stand-in's task state (targets, progress)
@@ -34,8 +34,8 @@ from numpy.typing import NDArray
 from sherlearn.errors import ConfigError, DatasetError, parse_error
 from sherlearn.importers.frames import Episode, blank, put
 from sherlearn.params import ARMS
-from sherlearn.ros import msgs
-from sherlearn.ros.config import ArmTopics, default_topics
+from sherlearn.robot.ros import msgs
+from sherlearn.robot.ros.config import ArmTopics, default_topics
 
 JOINTS = ("x", "y", "z", "yaw", "pitch")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")

@@ -34,10 +34,11 @@ import numpy as np
 from lerobot.robots import Robot
 from numpy.typing import NDArray
 
+from sherlearn.env.observation import observation_dict
 from sherlearn.errors import ConfigError, RobotConnectionError
 from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, SAFETY_FEATURES, Feature
 from sherlearn.params import ARMS, AllParams
-from sherlearn.robot import PairObservation, RobotBackend, observation_dict
+from sherlearn.robot import PairObservation, RobotBackend
 from sherlearn.safety import PairReport, SafeCommand, SafetyLayer, SafetyMode, verify
 
 log = logging.getLogger(__name__)
@@ -136,8 +137,8 @@ class SimTrialPair:
     """
 
     def __init__(self, seed: int = 0, params: AllParams | None = None) -> None:
-        from sherlearn.env.sim import SimPair
         from sherlearn.env.task import VesselTrial
+        from sherlearn.robot.sim.pair import SimPair
 
         self.sim = SimPair(params)
         self.trial = VesselTrial(self.sim, self.sim.params.eye)
@@ -177,6 +178,9 @@ class SimTrialPair:
         from sherlearn.env.task import vessel_order_text
 
         return vessel_order_text(self.trial.state.order)
+
+    def stop(self) -> None:
+        self.sim.stop()
 
     def close(self) -> None:
         self.sim.close()
@@ -357,16 +361,15 @@ class SherSimRobot(SherRobot):
 
 
 class SherRosRobot(SherRobot):
-    """The real pair over ROS 1 (or ``sherlearn standin``): sherlearn.ros.backend.RosPair,
+    """The real pair over ROS 1 (or ``sherlearn standin``): sherlearn.robot.ros.backend.RosPair,
     with its watchdog (zero velocity on stale readings, on any error and on disconnect)."""
 
     def make_backend(self) -> RobotBackend:
-        from sherlearn.robot_factory import make_backend
+        from sherlearn.env.factory import EnvConfig, make_backend
 
-        kw = {"master_uri": self.config.master_uri or None}
-        if self.config.key_file:
-            kw["key_file"] = self.config.key_file
-        return make_backend("ros", **kw)
+        ros = {"key_file": self.config.key_file} if self.config.key_file else None
+        return make_backend(EnvConfig(robot="ros", master_uri=self.config.master_uri or None,
+                                      ros=ros))
 
 
 def unflatten(flat: dict[str, Any]) -> SherObs:

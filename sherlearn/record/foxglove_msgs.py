@@ -162,7 +162,7 @@ def _mat_to_xyzw(rot: NDArray[np.float64]) -> tuple[float, float, float, float]:
 
 class SimScene:
     """The simulator's frames that a real pair cannot measure: the bases in the world and the
-    eye. Read from a :class:`sherlearn.env.sim.SimPair` (``env.sim``)."""
+    eye. Read from a :class:`sherlearn.robot.sim.pair.SimPair` (``env.sim``)."""
 
     def __init__(self, sim: Any) -> None:
         self._sim = sim

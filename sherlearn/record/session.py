@@ -3,7 +3,7 @@
 Per attempt at an episode::
 
     env.reset(seed) -> operator.reset()
-    every control tick (the shared loop, sherlearn.rollout.iterate):
+    every control tick (the shared loop, sherlearn.robot.runner.iterate):
         operator(obs) -> nominal twist -> env.step (safety layer -> robot) -> frame
         frame -> MCAP log (every tick)
         frame -> dataset  (every ``stride``-th tick, stride = control rate / fps)
@@ -195,11 +195,11 @@ def record_session(cfg: RecordConfig, controls: Controls | None = None,
 
     from sherlearn.record.foxglove_msgs import scene_of
     from sherlearn.record.mcap_log import SessionLog
-    from sherlearn.rollout import iterate, make_frame
+    from sherlearn.robot.runner import iterate, make_frame
 
     out = out or sys.stdout
     env = env if env is not None else make_env(cfg)
-    dt = float(env.params.sim.control_dt_s)
+    dt = float(env.control_dt_s)
     stride = cfg.stride(1.0 / dt)
     feats = dataset_features(cfg.video, cfg.video_size)
     if cfg.resume:

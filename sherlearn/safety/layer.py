@@ -70,7 +70,7 @@ class Fault(enum.IntEnum):
 
 
 class ArmInput(Protocol):
-    """What the safety layer reads of one arm (``sherlearn.env.sim.ArmReading`` fits)."""
+    """What the safety layer reads of one arm (``sherlearn.robot.sim.pair.ArmReading`` fits)."""
 
     @property
     def q(self) -> Array: ...

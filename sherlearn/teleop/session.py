@@ -73,7 +73,7 @@ def run_session(env: Any, policy: Callable[[Any], Any], *, before_step: Callable
     """
     out = sys.stdout if out is None else out
     res = SessionResult()
-    dt = env.params.sim.control_dt_s
+    dt = env.control_dt_s
     for k in range(trials):
         obs, info = env.reset(seed=seed + k)
         reset = getattr(policy, "reset", None)

@@ -16,7 +16,7 @@ What is sent: the body twist of the joint velocities the safety layer applied, e
 resolved-rate loop and joint servo. Because J_SB is 6x5 with full column rank, the robot side
 recovers the same joint velocities (q_dot = J^+ V, what the stand-in does). Linear part in mm/s,
 angular in rad/s, by default in {B} (``ArmTopics.command_frame``), signed with the key the
-robot side shares (:mod:`sherlearn.ros.auth`; zeros too, or the robot would ignore them): the
+robot side shares (:mod:`sherlearn.robot.ros.auth`; zeros too, or the robot would ignore them): the
 client never publishes on the robots' plain topics, which the robot side does not obey.
 
 Ages: every reading the safety layer uses (joints, sclera force, and the pose and tip force when
@@ -50,15 +50,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.env.sim import ArmReading
 from sherlearn.errors import RobotConnectionError, SafetyBypassError
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import PairObservation
-from sherlearn.ros import auth, msgs
-from sherlearn.ros.config import ArmTopics, RosPairConfig
-from sherlearn.ros.node import check_master, ensure_node, master_pid
-from sherlearn.ros.watchdog import Watchdog
+from sherlearn.robot.readings import ArmReading
+from sherlearn.robot.ros import auth, msgs
+from sherlearn.robot.ros.config import ArmTopics, RosPairConfig
+from sherlearn.robot.ros.node import check_master, ensure_node, master_pid
+from sherlearn.robot.ros.watchdog import Watchdog
 from sherlearn.safety import SafeCommand, verify
 
 REQUIRED = ("joints", "sclera_force")

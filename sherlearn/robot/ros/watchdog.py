@@ -21,7 +21,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from sherlearn.ros.config import WATCHDOG_PERIOD_S
+from sherlearn.robot.ros.config import WATCHDOG_PERIOD_S
 
 
 class Watchdog:

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from sherlearn.robot import quat_to_rot as quat_to_rot_wxyz
 from sherlearn.robot import quat_wxyz
-from sherlearn.ros.config import ArmTopics
+from sherlearn.robot.ros.config import ArmTopics
 
 Array = NDArray[np.float64]
 

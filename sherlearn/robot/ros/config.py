@@ -24,8 +24,8 @@ channel            default type                    content and units
 
 The client publishes no command on ``linear_cmd`` / ``angular_cmd`` itself: it signs each one
 and sends it as ``geometry_msgs/TwistStamped`` on ``<linear_cmd>/signed``, and the robot side
-(the stand-in, or :mod:`sherlearn.ros.gate` beside a real controller, which forwards to these
-topics in these types) obeys only those (:mod:`sherlearn.ros.auth`).
+(the stand-in, or :mod:`sherlearn.robot.ros.gate` beside a real controller, which forwards to these
+topics in these types) obeys only those (:mod:`sherlearn.robot.ros.auth`).
 
 ``sclera_force`` and ``tip_force`` carry no header, so the backend stamps each reading with its
 own receive time: staleness is judged on the backend's clock, never on another machine's.
@@ -118,7 +118,7 @@ def default_topics() -> dict[str, ArmTopics]:
 
 @dataclass(frozen=True)
 class RosPairConfig:
-    """Settings of :class:`sherlearn.ros.backend.RosPair`. Validated when built.
+    """Settings of :class:`sherlearn.robot.ros.backend.RosPair`. Validated when built.
 
     Attributes:
         master_uri: the ROS master; default ``$ROS_MASTER_URI`` or http://127.0.0.1:11311.
@@ -138,7 +138,7 @@ class RosPairConfig:
             ``""`` on a real pair that has no such source (then the target entries are NaN).
         reset_topic: where episode resets are sent to the stand-in (``""``: none).
         node_name: the ROS node name (made anonymous).
-        key_file: the command key shared with the robot side (:mod:`sherlearn.ros.auth`);
+        key_file: the command key shared with the robot side (:mod:`sherlearn.robot.ros.auth`);
             ``""``: ``$SHERLEARN_ROS_KEY``, ``$SHERLEARN_ROS_KEY_FILE`` or the default file.
     """
 

@@ -28,9 +28,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.env import kernel
 from sherlearn.params import ARMS, ROBOTS, AllParams
-from sherlearn.robot import PairObservation
+from sherlearn.robot.readings import ArmReading, PairObservation
+from sherlearn.robot.sim import kernel
 from sherlearn.safety.command import SafeCommand, verify
 
 Array = NDArray[np.float64]
@@ -40,35 +40,6 @@ HOME_Q = np.zeros(5)
 
 def scene_path() -> Path:
     return Path(str(resources.files("sherlearn") / "assets" / "scene.xml"))
-
-
-@dataclass(frozen=True)
-class ArmReading:
-    """What one FBG tool and its robot report at one tick (SI units).
-
-    Attributes:
-        q: (5,) joint positions [m, m, m, rad, rad].
-        qd: (5,) joint velocities.
-        tip_pose: (4, 4) tool-tip frame {B} in the robot's base frame {S}.
-        sclera_force: (2,) F_x, F_y [N] the tool applies to the sclera, in {B} (FBG reading).
-        tip_force: (3,) force on the tool tip [N], in {B} (FBG reading).
-        insertion_depth: [m] from the port to the tip along the shaft (FBG estimate).
-        force_stamp_s: time of the FBG update the forces come from.
-        joint_stamp_s: time the joint positions (and the pose from them) were read, on the
-            same clock (the control clock of the backend; a monotonic one on ROS).
-        tip_stamp_s: time of the tip-force reading (the FBG update in simulation; its own topic
-            on ROS). An old one makes the safety layer treat the tip force as unknown.
-    """
-
-    q: Array
-    qd: Array
-    tip_pose: Array
-    sclera_force: Array
-    tip_force: Array
-    insertion_depth: float
-    force_stamp_s: float
-    joint_stamp_s: float
-    tip_stamp_s: float
 
 
 @dataclass(frozen=True)
@@ -147,6 +118,8 @@ class SimPair:
         self._truth: Truth | None = None
         self._stamp = 0.0
         self.time_s = 0.0
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_size = (0, 0)
         self.reset()
 
     def _apply_params(self) -> None:
@@ -219,7 +192,7 @@ class SimPair:
     # ------------------------------------------------------------------ contact model
     def _contacts(self) -> None:
         """Retina and pin penetration springs, applied to tool and eye for the next tick
-        (:func:`sherlearn.env.kernel.contacts`: only the right tool can touch the pins)."""
+        (:func:`sherlearn.robot.sim.kernel.contacts`: only the right tool can touch the pins)."""
         d, eye = self.data, self.params.eye
         self._retina_pen = kernel.contacts(
             d.site_xpos, d.xipos, d.xfrc_applied, self._tip_sites, self._tool_bodies,
@@ -285,8 +258,29 @@ class SimPair:
         """The robot-backend protocol (sherlearn.robot): both arms' latest readings."""
         return PairObservation(self.time_s, dict(self._reading))
 
+    def reset_episode(self, seed: int | None = None) -> None:
+        """The robot-backend protocol: a new trial (home pose, fresh sensor bias and noise)."""
+        self.reset(seed=seed)
+
+    def stop(self) -> None:
+        """The robot-backend protocol: the servos follow the next command only; nothing to do."""
+
+    def render(self, camera: str, height: int, width: int) -> NDArray[np.uint8]:
+        """The robot-backend protocol: an image from one of the scene's cameras."""
+        key = (height, width)
+        if self._renderer is None or self._renderer_size != key:
+            self.close()
+            self._renderer = mujoco.Renderer(self.model, height, width)
+            self._renderer_size = key
+        self._renderer.update_scene(self.data, camera=camera)
+        frame: NDArray[np.uint8] = self._renderer.render()
+        return frame
+
     def close(self) -> None:
-        """Nothing to release for the simulator."""
+        """Release the offscreen renderer, if one was made."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     def truth(self) -> Truth:
         """Ground truth after the last tick (cached until the next one)."""

@@ -25,9 +25,9 @@ kinematic model (params.py, partly estimated), not from the controller's own.
 The relay is only as good as the controller's isolation. ROS 1 cannot keep a rogue node off the
 controller's plain topics; the relay watches the master and says once per node when anyone else
 publishes there, but it cannot stop them. Run the controller, the master and the relay on one
-host with ROS_IP=127.0.0.1 (:func:`sherlearn.ros.node.ensure_node` binds loopback for a
+host with ROS_IP=127.0.0.1 (:func:`sherlearn.robot.ros.node.ensure_node` binds loopback for a
 loopback master) so that only local processes reach it, or change the controller to verify
-signatures itself (this module is what it would run). ``python -m sherlearn.ros.gate --help``.
+signatures itself (this module is what it would run). ``python -m sherlearn.robot.ros.gate --help``.
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ from numpy.typing import NDArray
 from sherlearn.errors import ConfigError
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS, SCLERA_LIMIT_N
-from sherlearn.ros import msgs
-from sherlearn.ros.auth import MAX_AGE_S, SIGNED_TYPE, Verdict, Verifier, signed_topic
-from sherlearn.ros.config import ArmTopics, RosPairConfig
+from sherlearn.robot.ros import msgs
+from sherlearn.robot.ros.auth import MAX_AGE_S, SIGNED_TYPE, Verdict, Verifier, signed_topic
+from sherlearn.robot.ros.config import ArmTopics, RosPairConfig
 
 Array = NDArray[np.float64]
 
@@ -225,8 +225,8 @@ class GateNode:
     """
 
     def __init__(self, config: RosPairConfig, key: bytes | None = None, log: Any = print) -> None:
-        from sherlearn.ros.auth import load_key
-        from sherlearn.ros.node import ensure_node
+        from sherlearn.robot.ros.auth import load_key
+        from sherlearn.robot.ros.node import ensure_node
 
         self.config = cfg = config
         self._log = log
@@ -279,7 +279,7 @@ class GateNode:
 
     def watch_publishers(self) -> None:
         """Say once per node when another node publishes on the controller's command topics."""
-        from sherlearn.ros.node import system_publishers
+        from sherlearn.robot.ros.node import system_publishers
 
         me = self._rospy.get_name()
         for topic, nodes in system_publishers(self.config.master_uri, list(self._pubs)).items():
@@ -314,15 +314,15 @@ class GateNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sherlearn.ros.gate``: the relay, until interrupted."""
+    """``python -m sherlearn.robot.ros.gate``: the relay, until interrupted."""
     import argparse
     import signal
 
     from sherlearn.errors import SherlearnError
-    from sherlearn.ros.auth import KEY_FILE_ENV
+    from sherlearn.robot.ros.auth import KEY_FILE_ENV
 
     ap = argparse.ArgumentParser(
-        prog="python -m sherlearn.ros.gate",
+        prog="python -m sherlearn.robot.ros.gate",
         description="Forward signed sherlearn commands to a real SHER controller's topics, "
         "within the robot's own speed and sclera-force limits.")
     ap.add_argument("--master-uri", default=None,

@@ -154,7 +154,7 @@ def _streams(env: Any, scenarios: Iterable[str], ticks_per_scenario: int, reset_
         for k in range(ticks_per_scenario):
             if k % reset_every == 0:
                 env.reset(seed=int(rng.integers(0, 2**31 - 1)))
-                gen = scenario(name, rng, env.params.sim.control_dt_s)
+                gen = scenario(name, rng, env.control_dt_s)
             assert gen is not None
             obs, _, _, _, info = env.step(gen(k).astype(np.float32))
             yield name, obs, info
@@ -184,11 +184,11 @@ def run_stress(
     mode: str, ticks_per_scenario: int, scenarios: Iterable[str] = SCENARIOS,
     reset_every: int = 1000, seed: int = 0, progress: bool = False,
 ) -> StressResult:
-    """Run the scenarios through ``VesselFollowingEnv(safety=mode)`` and collect the extremes."""
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    """Run the scenarios through ``make_env(safety=mode)`` and collect the extremes."""
+    from sherlearn.env.factory import make_env
     from sherlearn.params import ROBOTS
 
-    env = VesselFollowingEnv(safety=mode, time_limit_s=1e9)
+    env = make_env(safety=mode, time_limit_s=1e9)
     res = StressResult(mode)
     over = {"right": 0, "left": 0}
     q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
@@ -242,14 +242,14 @@ class PlantStress:
 def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenario: int,
                      seed: int = 0, mode: str = "barrier", reset_every: int = 1000,
                      limit_n: float = 0.120) -> PlantStress:
-    """The named streams through ``VesselFollowingEnv(params=params, safety=mode)``; the true
+    """The named streams through ``make_env(params=params, safety=mode)``; the true
     sclera force (physics), its FBG reading, the tip's gap to the retina and the tip force
     (physics), each tool's insertion, joint excursions, faults and guards."""
-    from sherlearn.env.vessel_env import VesselFollowingEnv
+    from sherlearn.env.factory import make_env
     from sherlearn.params import ROBOTS
     from sherlearn.safety.guards import GUARD_NAMES
 
-    env = VesselFollowingEnv(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
+    env = make_env(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
     sim = env.sim
     eye = sim.params.eye
     res = PlantStress()

@@ -272,10 +272,10 @@ def signed_topic(linear_cmd: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sherlearn.ros.auth new-key [PATH]``: make a key file (mode 600)."""
+    """``python -m sherlearn.robot.ros.auth new-key [PATH]``: make a key file (mode 600)."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m sherlearn.ros.auth",
+    ap = argparse.ArgumentParser(prog="python -m sherlearn.robot.ros.auth",
                                  description="make the shared command key of the ROS pair")
     ap.add_argument("action", choices=["new-key"])
     ap.add_argument("path", nargs="?", default=None,

@@ -3,7 +3,7 @@
 Two calls per control tick, on MuJoCo's own ``mjData`` arrays (no copies):
 
 - :func:`contacts`: the retina and pin penetration springs of ``SimPair`` (see the module
-  docstring of :mod:`sherlearn.env.sim`), written to ``xfrc_applied`` for the next tick;
+  docstring of :mod:`sherlearn.robot.sim.pair`), written to ``xfrc_applied`` for the next tick;
 - :func:`tool_frames` and :func:`fbg`: the tool-tip pose in each robot's base frame and the FBG
   measurement model (bias, averaged noise, resolution).
 

@@ -1,7 +1,7 @@
 """The stand-in for the robots: a ROS node that runs the MuJoCo pair and speaks the real topics.
 
 It plays the physical SHER pair *and* its Galil joint servo, so the whole real path (rospy, a
-real ``roscore``, the topics and units of :mod:`sherlearn.ros.config`, the watchdog) runs in CI::
+real ``roscore``, the topics and units of :mod:`sherlearn.robot.ros.config`, the watchdog) runs in CI::
 
     client (RosPair): SafetyLayer -> SafeCommand -> body twist -> signed TwistStamped
     ----------------------------------- the robot-side boundary -----------------------------------
@@ -28,15 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from sherlearn.env.sim import SimPair
 from sherlearn.env.task import VesselTrial, vessel_order_text
 from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
-from sherlearn.ros import msgs
-from sherlearn.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key, verify_json
-from sherlearn.ros.config import RosPairConfig
-from sherlearn.ros.gate import CommandGate, Limited, RobotLimits, subscribe_plain
-from sherlearn.ros.node import ensure_node
+from sherlearn.robot.ros import msgs
+from sherlearn.robot.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key, verify_json
+from sherlearn.robot.ros.config import RosPairConfig
+from sherlearn.robot.ros.gate import CommandGate, Limited, RobotLimits, subscribe_plain
+from sherlearn.robot.ros.node import ensure_node
+from sherlearn.robot.sim.pair import SimPair
 
 
 class StandIn:
@@ -46,7 +46,7 @@ class StandIn:
         config: the same topics and rates the client uses.
         command_timeout_s: a twist older than this is taken as zero (the servo's own timeout).
         seed: seed of the first trial; later ones come with each reset message.
-        key: the shared command key (default: :func:`sherlearn.ros.auth.load_key` of
+        key: the shared command key (default: :func:`sherlearn.robot.ros.auth.load_key` of
             ``config.key_file``, made when missing).
         max_age_s: freshness window of a signed command.
         log: where the node's one-line notes go.

@@ -1,0 +1,122 @@
+"""The one factory of environments: an :class:`EnvConfig` in, a
+:class:`~sherlearn.env.vessel_env.VesselFollowingEnv` over the chosen backend out.
+
+``record``, ``eval``, ``teleop``, ``study``, the demo, the lerobot plug-ins, the benchmarks and
+``gym.make("sherlearn/VesselFollowing-v0")`` all build their environment here::
+
+    env = make_env(EnvConfig(robot=args.robot, safety=args.safety, master_uri=args.master_uri))
+    try:
+        for k in range(args.episodes):
+            trace = run_episode(env, policy, seed=args.seed + k, hooks=...)
+            ...  # save the episode
+    finally:
+        env.close()                                   # ros: zero velocity, watchdog stopped
+
+On the real pair a lost robot raises :class:`~sherlearn.errors.RobotConnectionError` from
+``run_episode`` (zero velocity already published): discard that episode, keep the saved ones,
+let the error reach the CLI (one line, exit 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from sherlearn.env.vessel_env import VesselFollowingEnv
+from sherlearn.errors import ConfigError
+from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S, AllParams, SimParams
+from sherlearn.robot import RobotBackend
+from sherlearn.safety import SafetyConfig, SafetyMode
+
+ROBOTS = ("sim", "ros")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that builds an environment.
+
+    Attributes:
+        robot: ``"sim"`` (the MuJoCo pair) or ``"ros"`` (the real pair, or ``sherlearn standin``).
+        safety: the safety layer's mode; ``safety_config`` its other settings.
+        time_limit_s: episode length before truncation.
+        physics_dt_s, control_dt_s: the simulator's rates (the ROS pair has its own control
+            period, in its :class:`~sherlearn.robot.ros.config.RosPairConfig`).
+        render_mode, width, height: ``"rgb_array"`` renders the microscope camera (sim only).
+        params: the simulated plant (eye, ports, sensors); the safety layer never reads it.
+        master_uri: ROS master for ``robot="ros"`` (default ``$ROS_MASTER_URI``).
+        ros: other RosPairConfig fields for ``robot="ros"``.
+    """
+
+    robot: str = "sim"
+    safety: str | SafetyMode = "barrier"
+    safety_config: SafetyConfig | None = None
+    time_limit_s: float = 60.0
+    physics_dt_s: float = PHYSICS_DT_S
+    control_dt_s: float = CONTROL_DT_S
+    render_mode: str | None = None
+    width: int = 480
+    height: int = 480
+    params: AllParams | None = None
+    master_uri: str | None = None
+    ros: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"unknown robot {self.robot!r}; choose one of: {', '.join(ROBOTS)}")
+        SafetyMode.parse(self.safety)
+
+
+def make_backend(config: EnvConfig) -> RobotBackend:
+    """The bare robot backend of ``config``: a SimPair or a RosPair."""
+    if config.robot == "sim":
+        from sherlearn.robot.sim.pair import SimPair
+
+        plant = config.params or AllParams()
+        rates = SimParams(config.physics_dt_s, config.control_dt_s, config.time_limit_s)
+        return SimPair(AllParams(plant.eye, plant.sensors, rates))
+    from sherlearn.robot.ros.backend import RosPair
+
+    kw = {k: v for k, v in (config.ros or {}).items() if v is not None}
+    if config.master_uri is not None:
+        kw["master_uri"] = config.master_uri
+    return RosPair(**kw)
+
+
+def make_env(config: EnvConfig | None = None, **fields_: Any) -> VesselFollowingEnv:
+    """The environment of ``config`` (default :class:`EnvConfig`), with ``fields_`` replacing
+    its fields: ``make_env(safety="paper")``."""
+    config = config or EnvConfig()
+    if fields_:
+        known = {f.name for f in fields(EnvConfig)}
+        unknown = sorted(set(fields_) - known)
+        if unknown:
+            raise ConfigError(f"unknown environment setting(s) {', '.join(unknown)}; "
+                              f"EnvConfig has: {', '.join(sorted(known))}")
+        config = replace(config, **fields_)
+    backend = make_backend(config)
+    if config.robot == "sim":
+        from sherlearn.env.task import SimTask
+
+        task: Any = SimTask(backend)  # type: ignore[arg-type]
+    else:
+        from sherlearn.env.task import PublishedTask
+
+        task = PublishedTask(backend)
+    return VesselFollowingEnv(backend, task, config.safety, config.time_limit_s,
+                              config.render_mode, config.width, config.height,
+                              config.safety_config)
+
+
+def gym_entry(**kwargs: Any) -> VesselFollowingEnv:
+    """``gym.make("sherlearn/VesselFollowing-v0", **kwargs)``: EnvConfig fields as keywords."""
+    return make_env(**kwargs)
+
+
+def add_robot_arguments(parser: Any) -> None:
+    """The ``--robot`` and ``--master-uri`` flags, for record / eval / teleop."""
+    parser.add_argument("--robot", choices=ROBOTS, default="sim",
+                        help="sim: the MuJoCo pair (default); ros: the real pair over ROS 1 "
+                        "(or `sherlearn standin`)")
+    parser.add_argument("--master-uri", default=None,
+                        help="ROS master for --robot ros (default $ROS_MASTER_URI or "
+                        "http://127.0.0.1:11311)")

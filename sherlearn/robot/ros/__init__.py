@@ -1,0 +1,22 @@
+"""The real SHER pair over ROS 1, and its stand-in.
+
+- :mod:`sherlearn.robot.ros.config`: topics, message types, units, bounds (no ROS needed);
+- :mod:`sherlearn.robot.ros.backend`: :class:`RosPair`, the ``--robot ros`` RobotBackend, with its
+  :mod:`~sherlearn.robot.ros.watchdog`;
+- :mod:`sherlearn.robot.ros.auth`: signed commands (HMAC, shared key): the robot side obeys only the
+  registered client;
+- :mod:`sherlearn.robot.ros.gate`: the robot side's gate (signature, then the robot's own speed and
+  sclera-force limits), shared by the stand-in and a relay beside a real controller
+  (``python -m sherlearn.robot.ros.gate``);
+- :mod:`sherlearn.env.standin`: the MuJoCo pair as a ROS node (``sherlearn standin``);
+- :mod:`sherlearn.robot.ros.env`: :class:`BackendEnv`, episodes on any backend for record / eval;
+- :mod:`sherlearn.robot.ros.node`: rospy import, master checks, the address a node binds (loopback
+  unless named), a ``roscore`` launcher.
+
+rospy is imported only when a node starts: ``import sherlearn.robot.ros`` works without ROS.
+Set-up: ``bash scripts/ros_setup.sh`` (Debian's ros-core + python3-rospy, and a .pth).
+"""
+
+from sherlearn.robot.ros.config import ArmTopics, RosPairConfig, default_topics
+
+__all__ = ["ArmTopics", "RosPairConfig", "default_topics"]
