@@ -1,0 +1,75 @@
+"""The posture profiles of the simulated surgeon (paper, Section IV) and the modes' cruise
+speeds; see :mod:`sherlearn.teleop.operators`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from sherlearn.errors import ConfigError
+
+MODES = ("bmat", "bmac")
+POSTURES = ("sitting", "standing")
+
+
+@dataclass(frozen=True)
+class PostureProfile:
+    """How a surgeon in one posture moves (SI units). See the module docstring."""
+
+    name: str
+    tremor_rms_m: float
+    """RMS of the hand's 3-D tremor displacement, 6-12 Hz (DESIGN.md §3: 50-200 um)."""
+    reaction_delay_s: float
+    """Visuomotor delay: the surgeon acts on what it saw this long ago (rounded to control
+    ticks, plus the one tick between an observation and the next action)."""
+    pivot_leak: float
+    """Fraction of the tip's lateral velocity that also moves the shaft at the port."""
+    force_gain_mps_per_n: float = 0.02
+    """Port velocity per newton of (seen) sclera force: the surgeon's slow correction."""
+    approach_gain_per_s: float = 3.0
+    """Tip speed = min(cruise, gain * distance to the target)."""
+    speed_wobble: float = 0.15
+    """Relative std of the slow (0.5 s) variation of the cruise speed."""
+    pedal_press: float = 0.85
+    pedal_wobble: float = 0.03
+    """Std of the slow variation of the pedal press (0..1)."""
+    pedal_lapse_per_s: tuple[float, float] = (0.0, 0.0)
+    """Rate of pedal lapses (the foot slips to ``pedal_lapse_level``), right and left pedal."""
+    pedal_lapse_s: float = 0.4
+    pedal_lapse_level: float = 0.3
+    reorient_m: tuple[float, float] = (0.8e-3, 2.6e-3)
+    """Left hand: how far it moves the shaft at the port to re-orient the eye, range [m]
+    (the eye turns and loads both ports; ~1 mm is ~50-100 mN)."""
+    reorient_mps: float = 1.0e-3
+    """Speed of that move at the port [m/s]."""
+    reorient_every_s: tuple[float, float] = (3.0, 6.0)
+    reorient_hold_s: tuple[float, float] = (1.0, 2.5)
+    """How long it holds the eye turned before letting the port relax again [s]."""
+    clutch_usage: float = 0.6
+    """BMAT: clutch once the stylus uses this fraction of its workspace (or gimbal) range."""
+    clutch_release_s: float = 0.12
+    reposition_mps: float = 0.15
+    """BMAT: stylus speed while repositioning with the clutch open."""
+    engage_jerk: float = 0.15
+    """BMAT: fraction of the reposition velocity still in the hand when the clutch engages
+    (the paper's force peaks "at the beginning of each clutching"); decays in 50 ms."""
+    hand_stiffness_npm: float = 300.0
+    """BMAC: tremor displacement -> tremor force on the handle."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.tremor_rms_m < 1e-3:
+            raise ConfigError("PostureProfile.tremor_rms_m must be in [0, 1 mm)")
+        if self.reaction_delay_s < 0 or self.pivot_leak < 0:
+            raise ConfigError("PostureProfile.reaction_delay_s and pivot_leak must be >= 0")
+
+
+SITTING = PostureProfile("sitting", tremor_rms_m=80e-6, reaction_delay_s=0.15, pivot_leak=0.55,
+                         engage_jerk=0.25)
+STANDING = PostureProfile(
+    "standing", tremor_rms_m=182e-6, reaction_delay_s=0.2, pivot_leak=0.75,
+    force_gain_mps_per_n=0.015, speed_wobble=0.25, pedal_wobble=0.08,
+    pedal_lapse_per_s=(0.04, 0.12), engage_jerk=0.4, reorient_m=(1.0e-3, 3.2e-3),
+)
+PROFILES = MappingProxyType({"sitting": SITTING, "standing": STANDING})
+CRUISE_MPS = MappingProxyType({"bmat": 0.0017, "bmac": 0.0022})
+"""Tip cruise speed per mode: teleoperation is slower (paper: 27.5 s BMAT vs 21.6 s BMAC)."""
