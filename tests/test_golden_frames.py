@@ -1,0 +1,75 @@
+"""Behaviour is unchanged: three seeded episodes' first 200 frames match the frames recorded
+before the layout refactor of issue 13.
+
+``tests/data/golden_frames_200.npz`` holds frames 0, 10, ..., 190 and 199 of three episodes of
+``benchmarks/golden_frames.py``'s run at 6557527 (scripted surgeon in barrier mode, seed 0; BMAT
+operator standing, paper mode, seed 0; BMAC operator standing, barrier mode, seed 1): every
+observation key, the reward, the true sclera force, the time and every ``safety.*`` feature.
+
+The frames are compared within a tolerance, not bit for bit: the same code differs by ~1e-15
+(float64) when numpy's BLAS picks another CPU kernel (OPENBLAS_CORETYPE=Haswell on this AVX-512
+machine gives 3.5e-15), and CI may run on another CPU. Any change of behaviour moves them by far
+more. The bit-for-bit check of whole episodes is ``benchmarks/golden_frames.py --compare``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+GOLDEN = Path(__file__).resolve().parent / "data" / "golden_frames_200.npz"
+FRAMES = 200
+ROWS = np.r_[0:FRAMES:10, FRAMES - 1]
+EPISODES = ["barrier-scripted-0", "paper-bmat-0", "barrier-bmac-1"]
+
+
+def _frames(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
+    """The first FRAMES frames, kept as benchmarks/golden_frames.py keeps them."""
+    from sherlearn.env.factory import make_env
+    from sherlearn.teleop.operators import make_operator
+    from sherlearn.teleop.scripted import ScriptedSurgeon
+
+    env = make_env(safety=safety)
+    pol: Any = ScriptedSurgeon() if name == "scripted" else make_operator(name, "standing",
+                                                                          seed=seed)
+    obs, _ = env.reset(seed=seed)
+    if hasattr(pol, "reset"):
+        pol.reset()
+    frames: dict[str, list[np.ndarray]] = {}
+    try:
+        for _ in range(FRAMES):
+            if hasattr(pol, "before_step"):
+                pol.before_step(env)
+            obs, reward, term, trunc, info = env.step(pol(obs))
+            assert not (term or trunc), "the episode ended within the frames compared"
+            extra = {"reward": np.atleast_1d(reward),
+                     "info.true_sclera_force": np.concatenate(
+                         [info["true_sclera_force"][a] for a in ("right", "left")]),
+                     "info.time_s": np.atleast_1d(info["time_s"]),
+                     **info["safety"].features()}
+            for k, v in {**obs, **extra}.items():
+                frames.setdefault(k, []).append(np.asarray(v).ravel())
+    finally:
+        env.close()
+    return {k: np.array(v) for k, v in frames.items()}
+
+
+@pytest.mark.parametrize("episode", EPISODES)
+def test_first_frames_match_the_recording_before_the_refactor(episode: str) -> None:
+    safety, name, seed = episode.split("-")
+    golden = np.load(GOLDEN)
+    want = {k.split("/", 1)[1]: golden[k] for k in golden.files if k.startswith(episode + "/")}
+    got = _frames(safety, name, int(seed))
+    assert sorted(want) == sorted(set(got) & set(want)), "keys of the recording went missing"
+    for key, ref in want.items():
+        new = got[key][ROWS]
+        assert new.shape == ref.shape, f"{episode} {key}: shape {new.shape}, was {ref.shape}"
+        bad = ~np.isclose(new, ref, rtol=1e-9, atol=1e-12, equal_nan=True)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            pytest.fail(f"{episode} {key}: frame {ROWS[row]}, column {col}: {new[row, col]!r}, "
+                        f"was {ref[row, col]!r} ({int(bad.any(axis=1).sum())} of "
+                        f"{len(ROWS)} frames compared differ)")
