@@ -33,8 +33,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import line, machine, timed_episodes  # noqa: E402
 
+from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 ALOHA_PY = ROOT / ".bench" / "aloha" / "bin" / "python"
+SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
+"""Physics steps per control tick (10: 1 kHz under 100 Hz)."""
 
 
 class Aloha:
@@ -164,8 +168,9 @@ def main() -> int:
     print(f"machine: {machine()}")
     rate, rtf, steps, peer = in_turns()
     print(f"closed loop: {rate:.0f} ticks/s, real-time factor {rtf:.1f}x (target >= 100x)")
-    limit = steps / 10
-    print(line("closed-loop ticks/s vs bare mj_step on our model (10 substeps/tick)", rate, limit,
+    limit = steps / SUBSTEPS
+    print(line(f"closed-loop ticks/s vs bare mj_step on our model ({SUBSTEPS} substeps/tick)",
+               rate, limit,
                "ticks/s", f"mj_step {steps:.0f}/s"))
     if peer is None:
         print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
@@ -176,10 +181,11 @@ def main() -> int:
     from safety_latency import record_inputs, time_layer
 
     safety_s = float(np.mean(time_layer(record_inputs(), repeats=2)))
-    ceiling_tick_s = 10.0 / steps + safety_s
-    print(f"ceiling: 10 x mj_step {1e6 * 10 / steps:.1f} us + safety layer (both arms, mean) "
+    ceiling_tick_s = SUBSTEPS / steps + safety_s
+    print(f"ceiling: {SUBSTEPS} x mj_step {1e6 * SUBSTEPS / steps:.1f} us + safety layer "
+          "(both arms, mean) "
           f"{1e6 * safety_s:.1f} us = {1e6 * ceiling_tick_s:.1f} us per tick")
-    print(line("ceiling: physics + safety layer alone vs target", 0.01 / ceiling_tick_s, 100.0,
+    print(line("ceiling: physics + safety layer alone vs target", CONTROL_DT_S / ceiling_tick_s, 100.0,
                "x real time", "DESIGN.md target 100x"))
     return 0
 

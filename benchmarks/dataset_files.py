@@ -28,7 +28,9 @@ os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import line, machine  # noqa: E402
 
-FRAMES = 300
+from sherlearn.params import CONTROL_RATE_HZ  # noqa: E402
+
+FRAMES = 3 * CONTROL_RATE_HZ  # 3 s at the control rate
 
 
 def frames() -> list[dict[str, np.ndarray]]:
@@ -58,7 +60,7 @@ def write_bare(root: Path, rows: list[dict[str, np.ndarray]], episodes: int) -> 
     from sherlearn.features import lerobot_features
 
     t0 = time.perf_counter()
-    ds = LeRobotDataset.create(repo_id="bench/bare", fps=100, root=root,
+    ds = LeRobotDataset.create(repo_id="bench/bare", fps=CONTROL_RATE_HZ, root=root,
                                features=lerobot_features(), robot_type="sher_pair",
                                use_videos=False)
     for _ in range(episodes):

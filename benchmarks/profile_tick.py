@@ -51,6 +51,7 @@ def main() -> int:
 
     import sherlearn.robot.sim.pair as simmod
     from sherlearn.env.factory import make_env
+    from sherlearn.params import CONTROL_RATE_HZ
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     env = make_env()
@@ -60,8 +61,8 @@ def main() -> int:
         (env.safety, "tick", "safety layer, both arms"),
         (env.sim, "_contacts", "retina/pin contacts + FBG model"),
         (env.sim, "_read_sensors", "retina/pin contacts + FBG model"),
-        (env.trial, "update", "task bookkeeping + reward"),
-        (env, "_reward", "task bookkeeping + reward"),
+        (env.task, "update", "task bookkeeping + reward"),
+        (env.task, "reward", "task bookkeeping + reward"),
         (env, "_observation", "observation + info dicts"),
         (env, "_info", "observation + info dicts"),
     )
@@ -79,7 +80,7 @@ def main() -> int:
     print(f"machine: {machine()}")
     per = busy / ticks * 1e6
     print(f"{ticks} ticks, {per:.0f} us per env.step (wall clock), "
-          f"{1e6 / per / 100:.1f}x real time at 100 Hz control")
+          f"{1e6 / per / CONTROL_RATE_HZ:.1f}x real time at {CONTROL_RATE_HZ} Hz control")
     known = 0.0
     for key in ("physics (mj_step x10)", *dict.fromkeys(key for *_, key in stages)):
         us = acc.get(key, 0.0) / ticks * 1e6

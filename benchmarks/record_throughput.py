@@ -41,8 +41,10 @@ os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")  # lerobot re-en
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import line, machine  # noqa: E402
 
-FRAMES = 3000  # 30 s at 100 Hz
-RATE_HZ = 100.0
+from sherlearn.params import CONTROL_RATE_HZ  # noqa: E402
+
+RATE_HZ = float(CONTROL_RATE_HZ)
+FRAMES = 30 * CONTROL_RATE_HZ  # 30 s at the control rate
 
 
 def make_frames(n: int) -> list[dict[str, np.ndarray]]:
@@ -102,7 +104,7 @@ def peer(root: Path, frames: list[dict[str, np.ndarray]], episodes: int) -> dict
 
     from sherlearn.features import lerobot_features
 
-    ds = LeRobotDataset.create(repo_id="bench/peer", fps=100, root=root,
+    ds = LeRobotDataset.create(repo_id="bench/peer", fps=CONTROL_RATE_HZ, root=root,
                                features=lerobot_features(), robot_type="sher_pair",
                                use_videos=False)
     total, saves = np.zeros(2), []
@@ -182,7 +184,7 @@ def main() -> int:
         print(line(f"write_fps{sfx}", o["fps" + sfx], p["fps" + sfx], "frames/s, higher is "
                    "better", "lerobot bare"))
         print(line(f"realtime_factor{sfx}", o["fps" + sfx] / RATE_HZ, p["fps" + sfx] / RATE_HZ,
-                   "x real time at 100 Hz, target >= 50", "lerobot bare"))
+                   f"x real time at {CONTROL_RATE_HZ} Hz, target >= 50", "lerobot bare"))
         print(line(f"save_30s_episode_s{sfx}", o["save" + sfx], p["save" + sfx],
                    "s incl. our finalize+commit, lower is better, target <= 0.5",
                    "lerobot bare"))

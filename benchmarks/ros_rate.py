@@ -48,6 +48,7 @@ def main() -> None:
 
 def run(uri: str, seconds: float) -> None:
     from sherlearn.env.factory import make_env
+    from sherlearn.params import CONTROL_RATE_HZ
     from sherlearn.robot.ros import auth, msgs
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
@@ -81,8 +82,8 @@ def run(uri: str, seconds: float) -> None:
     s = pair.stats()
     n = min(len(sent), len(recv))
     one_way = (np.asarray(recv[:n]) - np.asarray(sent[:n])) * 1e3 if n else np.zeros(0)
-    # peer: rospy.Rate at 100 Hz, doing nothing, same process and time span
-    rate = rospy.Rate(100)
+    # peer: rospy.Rate at the control rate, doing nothing, same process and time span
+    rate = rospy.Rate(CONTROL_RATE_HZ)
     t0, ticks = time.monotonic(), 0
     while time.monotonic() - t0 < min(seconds, 5.0):
         rate.sleep()
@@ -99,9 +100,9 @@ def run(uri: str, seconds: float) -> None:
     print(f"command rate: {s['rate_hz']:.2f} Hz over {int(s['commands'])} commands "
           f"(period p50 {s['period_p50_ms']:.2f} ms, p99 {s['period_p99_ms']:.2f} ms, max "
           f"{s['period_max_ms']:.1f} ms, {int(s['late_ticks'])} late ticks); "
-          f"peer rospy.Rate(100): {peer_hz:.2f} Hz")
+          f"peer rospy.Rate({CONTROL_RATE_HZ}): {peer_hz:.2f} Hz")
     print(f"command rate [Hz]: ours={s['rate_hz']:.2f} peer={peer_hz:.2f} "
-          f"ratio={s['rate_hz'] / peer_hz:.3f}  [absolute deadlines vs rospy.Rate(100)]")
+          f"ratio={s['rate_hz'] / peer_hz:.3f}  [absolute deadlines vs rospy.Rate({CONTROL_RATE_HZ})]")
     print(f"observation -> command: p50 {s['latency_p50_ms']:.2f} ms, p99 "
           f"{s['latency_p99_ms']:.2f} ms")
     print(f"signing one command (HMAC-SHA256 + TwistStamped): {sign_us:.1f} us")

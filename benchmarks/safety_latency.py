@@ -27,6 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import line, machine, pct  # noqa: E402
 
+from sherlearn.params import CONTROL_DT_S  # noqa: E402
+
 
 @dataclass(frozen=True)
 class Reading:
@@ -65,7 +67,7 @@ def time_layer(inputs, repeats: int = 3) -> np.ndarray:
 
     samples = []
     for _ in range(repeats):
-        layer = SafetyLayer("barrier", 0.01)
+        layer = SafetyLayer("barrier", CONTROL_DT_S)
         gc.disable()
         for nominal, readings, t in inputs:
             t0 = time.perf_counter()
@@ -81,7 +83,7 @@ def build_qps(inputs):
     from sherlearn.safety import SafetyLayer
     from sherlearn.safety.qp import JointQP
 
-    layer = SafetyLayer("barrier", 0.01)
+    layer = SafetyLayer("barrier", CONTROL_DT_S)
     arm = layer.arms["right"]
     built = []
     solve = arm._solve
@@ -147,7 +149,7 @@ def time_mink(n: int = 2000) -> np.ndarray | None:
         target = conf.get_transform_frame_to_world("tip", "site")
         task.set_target(target)
         t0 = time.perf_counter()
-        mink.solve_ik(conf, [task], 0.01, "daqp", limits=limits)
+        mink.solve_ik(conf, [task], CONTROL_DT_S, "daqp", limits=limits)
         samples.append(time.perf_counter() - t0)
     return np.array(samples)
 

@@ -5,7 +5,9 @@
 Each trial: a fresh simulated operator ``make_operator(mode, posture, seed=1000 + k)`` on the
 environment (safety ``barrier`` unless --safety says otherwise) with env seed ``k``. Figures per
 condition and arm (true sclera force, the paper's metrics): mean and max |F_s| [mN], % of time
-over 120 mN, completion time [s] of the completed trials, and how often the AFC was active.
+over the sclera-force limit (sherlearn.params.SCLERA_LIMIT_N, 120 mN; the keys say
+``over_limit`` and conditions.json names the limit), completion time [s] of the completed
+trials, and how often the AFC was active.
 Writes ``conditions.json`` (per trial and summary) to --output and prints a table.
 """
 
@@ -19,6 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sherlearn.params import SCLERA_LIMIT_N
+from sherlearn.safety import SafetyMode
+
+LIMIT_MN = SCLERA_LIMIT_N * 1e3
 CONDITIONS = (("bmac", "sitting"), ("bmac", "standing"), ("bmat", "sitting"), ("bmat", "standing"))
 
 
@@ -38,7 +44,7 @@ def run_trial(env, mode: str, posture: str, k: int) -> dict:
         m = mag[arm] * 1e3
         row[f"{arm}_mean_mN"] = float(m.mean())
         row[f"{arm}_max_mN"] = float(m.max())
-        row[f"{arm}_over120_pct"] = float(100.0 * np.mean(m > 120.0))
+        row[f"{arm}_over_limit_pct"] = float(100.0 * np.mean(m > LIMIT_MN))
         row[f"{arm}_afc_pct"] = float(100.0 * np.mean(a["afc_active"][:, 2 * i:2 * i + 2].max(1)))
     return row
 
@@ -47,8 +53,8 @@ def summarize(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["success"]]
     s = {"trials": len(rows), "completed": len(ok),
          "completed_pct": 100.0 * len(ok) / max(len(rows), 1)}
-    for key in ("right_mean_mN", "right_max_mN", "right_over120_pct", "right_afc_pct",
-                "left_mean_mN", "left_max_mN", "left_over120_pct", "left_afc_pct", "clutches"):
+    for key in ("right_mean_mN", "right_max_mN", "right_over_limit_pct", "right_afc_pct",
+                "left_mean_mN", "left_max_mN", "left_over_limit_pct", "left_afc_pct", "clutches"):
         v = np.array([r[key] for r in rows], dtype=float)
         s[key] = [float(v.mean()), float(v.std())]
     t = np.array([r["time_s"] for r in ok]) if ok else np.array([np.nan])
@@ -79,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trials", type=int, default=20)
-    ap.add_argument("--safety", default="barrier")
+    ap.add_argument("--safety", choices=SafetyMode.names(), default=SafetyMode.BARRIER.value)
     ap.add_argument("--conditions", default="all", help="comma list like bmac:sitting (default all)")
     ap.add_argument("--output", type=Path, default=Path("outputs/teleop_conditions"))
     args = ap.parse_args(argv)
@@ -94,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         summary[f"{mode}:{posture}"] = s = summarize(cond_rows)
         print(f"{mode}:{posture:9s} done {s['completed']}/{s['trials']}  "
               f"R mean {s['right_mean_mN'][0]:.1f} max {s['right_max_mN'][0]:.1f} "
-              f">120 {s['right_over120_pct'][0]:.2f}%  L mean {s['left_mean_mN'][0]:.1f} "
-              f"max {s['left_max_mN'][0]:.1f} >120 {s['left_over120_pct'][0]:.2f}%  "
+              f">{LIMIT_MN:g} {s['right_over_limit_pct'][0]:.2f}%  L mean {s['left_mean_mN'][0]:.1f} "
+              f"max {s['left_max_mN'][0]:.1f} >{LIMIT_MN:g} {s['left_over_limit_pct'][0]:.2f}%  "
               f"AFC R {s['right_afc_pct'][0]:.1f}% L {s['left_afc_pct'][0]:.1f}%  "
               f"time {s['time_s'][0]:.1f}±{s['time_s'][1]:.1f} s  clutches {s['clutches'][0]:.1f}"
               f"  ({time.time() - t0:.0f} s wall)", flush=True)
@@ -105,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
               f"Welch p = {e['welch_p']:.2g}")
     args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "conditions.json").write_text(json.dumps(
-        {"summary": summary, "posture_effect": effect, "trials": rows}, indent=1))
+        {"sclera_limit_mN": LIMIT_MN, "summary": summary, "posture_effect": effect,
+         "trials": rows}, indent=1))
     bad = [k for k, s in summary.items() if s["completed_pct"] < 90.0]
     if bad:
         print(f"below 90% completion: {', '.join(bad)}", file=sys.stderr)

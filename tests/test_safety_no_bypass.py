@@ -21,7 +21,7 @@ PLUGINS = tuple(PKG.parent / p for p in ("lerobot_robot_sher", "lerobot_teleoper
                                          "lerobot_env_sher"))
 
 # The robot side of the boundary: code that plays the physical robot and its servo.
-ROBOT_SIDE = {"env/sim.py", "ros/standin.py"}
+ROBOT_SIDE = {"robot/sim/pair.py", "env/standin.py"}
 
 
 def sources() -> list[tuple[str, Path]]:

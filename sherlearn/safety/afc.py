@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
+from sherlearn.params import AFC_THRESHOLD_N
 
 Array = NDArray[np.float64]
 
@@ -38,8 +39,8 @@ Array = NDArray[np.float64]
 class AfcConfig:
     """AFC gains, per axis (the same for x and y)."""
 
-    threshold_n: float = 0.100
-    """T_s [N], paper: 100 mN."""
+    threshold_n: float = AFC_THRESHOLD_N
+    """T_s [N], paper: 100 mN (sherlearn.params.AFC_THRESHOLD_N)."""
     release_ratio: float = 0.75
     """Stay active while |F| > release_ratio * T_s (Algorithm 1)."""
     k_f: float = 0.10

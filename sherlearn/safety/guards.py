@@ -60,7 +60,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.params import SCLERA_LIMIT_N
+from sherlearn.params import CONTROL_DT_S, SCLERA_LIMIT_N
 from sherlearn.safety.qp import port_map
 
 Array = NDArray[np.float64]
@@ -132,7 +132,7 @@ class GuardConfig:
 
     plant: PlantSet = PlantSet()
     force_limit_n: float = SCLERA_LIMIT_N
-    """|F_s| the true sclera force must never exceed (120 mN)."""
+    """|F_s| the true sclera force must never exceed (sherlearn.params.SCLERA_LIMIT_N)."""
     decay: float = 0.5
     """gamma: the fraction of the remaining margin a tick may use (every guard)."""
     eye_center_base_m: tuple[float, float, float] = (-0.0287761, 0.0, 0.00460622)
@@ -205,7 +205,7 @@ class GuardConfig:
         return (self.retina_radius_m - self.tip_radius_m - self.retina_margin_m
                 - self.tracking_error_m)
 
-    def near_speed_mps(self, dt: float = 0.01) -> float:
+    def near_speed_mps(self, dt: float = CONTROL_DT_S) -> float:
         """Tip speed cap near the retina: an unseen contact grows at most this x k_hi x dt."""
         room = self.tip_force_limit_n - self.tip_engage_n - self.plant.tip_error_n
         return room / (self.plant.contact_stiffness_npm[1] * dt)

@@ -16,23 +16,26 @@ that a backend's ``apply`` requires.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
 from sherlearn.kinematics import SherKinematics
-from sherlearn.params import ARMS, ROBOTS, SherParams
+from sherlearn.params import ARMS, CONTROL_DT_S, ROBOTS, SherParams
 from sherlearn.safety import kernel
-from sherlearn.safety.afc import AfcAxis, AfcConfig, hybrid_twist
+from sherlearn.safety.afc import AfcAxis, hybrid_twist
 from sherlearn.safety.command import SafeCommand, mint
-from sherlearn.safety.guards import GUARD_NAMES, PORT_ACCEL, GuardConfig
+from sherlearn.safety.config import SafetyConfig, SafetyMode
+from sherlearn.safety.guards import PORT_ACCEL
 from sherlearn.safety.qp import JointQP, QPResult, solve_daqp, solve_joint_qp
+from sherlearn.safety.report import ArmReport, Fault, PairReport
+
+__all__ = ["ArmInput", "ArmReport", "ArmSafety", "Fault", "PairReport", "SafetyConfig",
+           "SafetyLayer", "SafetyMode"]
 
 Array = NDArray[np.float64]
 SOFT = 8
@@ -43,34 +46,8 @@ _UNKNOWN3 = np.full(3, math.nan)
 _UNKNOWN3.flags.writeable = False
 
 
-class SafetyMode(enum.StrEnum):
-    PAPER = "paper"  # AFC + hybrid law + QP joint limits: exactly the paper
-    BARRIER = "barrier"  # paper + sclera-force barrier (default)
-    OFF = "off"  # QP joint limits only, for studies
-
-    @classmethod
-    def parse(cls, value: str | SafetyMode) -> SafetyMode:
-        try:
-            return cls(value)
-        except ValueError:
-            valid = ", ".join(m.value for m in cls)
-            raise ConfigError(f"unknown safety mode {value!r}; choose one of: {valid}") from None
-
-
-class Fault(enum.IntEnum):
-    OK = 0
-    BAD_COMMAND = 1
-    STALE_FORCE = 2
-    SOLVER_FAILURE = 3
-    INFEASIBLE = 4
-    GUARDS_RELAXED = 5
-    """No motion certifies the next tick (the guard rows are infeasible together with the joint
-    limits): the arm takes the motion that violates them least (soft rows, joint limits hard)
-    instead of stopping, since a stopped arm is pushed further by the eye and the other arm."""
-
-
 class ArmInput(Protocol):
-    """What the safety layer reads of one arm (``sherlearn.robot.sim.pair.ArmReading`` fits)."""
+    """What the safety layer reads of one arm (``sherlearn.robot.readings.ArmReading`` fits)."""
 
     @property
     def q(self) -> Array: ...
@@ -88,98 +65,6 @@ class ArmInput(Protocol):
     def joint_stamp_s(self) -> float: ...
     @property
     def tip_stamp_s(self) -> float: ...
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Settings of one arm's safety layer. Validated when built."""
-
-    mode: SafetyMode = SafetyMode.BARRIER
-    afc: AfcConfig = field(default_factory=AfcConfig)
-    scaling: tuple[float, ...] = (1.0,) * 6
-    """K = diag(kappa_1..kappa_6), Eq. (10). Identity when the source already scaled."""
-    guards: GuardConfig = field(default_factory=GuardConfig)
-    """Barrier mode's guards and the plant set they hold for (sherlearn.safety.guards)."""
-    on_infeasible: str = "relax"
-    """When no motion satisfies the guards and the joint limits: ``"relax"`` (default) takes
-    the least-violating motion (Fault.GUARDS_RELAXED); ``"stop"`` stops the arm
-    (Fault.INFEASIBLE). Measured on 6 randomised plants x 10^4 hostile ticks: stopping 203 mN
-    and 958 ticks over 120 mN, relaxing 107 mN and none (the eye and the other arm push a
-    stopped arm)."""
-    max_command: tuple[float, float] = (1.0, 10.0)
-    """|linear| [m/s] and |angular| [rad/s] components above these (80x and 19x the robots'
-    speeds) are not a command but a fault (BAD_COMMAND)."""
-    stale_after_s: float = 0.05
-    """A force or joint reading older than this (10 FBG updates at 200 Hz) stops the arm."""
-    twist_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 0.02, 0.02, 0.002)
-    """W of the QP: linear [1], angular [m] (1 rad/s counts as 20 mm/s), roll about the shaft
-    weighted low because SHER has no roll joint."""
-    damping: float = 1e-8
-    solver: str = "daqp"
-    """qpsolvers backend; daqp was the fastest measured (benchmarks/safety_latency.py)."""
-
-    def __post_init__(self) -> None:
-        if len(self.scaling) != 6 or len(self.twist_weights) != 6:
-            raise ConfigError("SafetyConfig.scaling and twist_weights need 6 values each")
-        if self.on_infeasible not in ("relax", "stop"):
-            raise ConfigError(f"SafetyConfig.on_infeasible must be 'relax' or 'stop', got "
-                              f"{self.on_infeasible!r}")
-        if not self.stale_after_s > 0:
-            raise ConfigError("SafetyConfig.stale_after_s must be > 0")
-        if not (len(self.max_command) == 2 and all(x > 0 for x in self.max_command)):
-            raise ConfigError("SafetyConfig.max_command needs (linear m/s, angular rad/s) > 0")
-
-
-def _fields_equal(a: tuple[object, ...], b: object) -> bool:
-    if type(a) is not type(b):
-        return False
-    assert isinstance(b, tuple)
-    for x, y in zip(a, b, strict=True):
-        if isinstance(x, np.ndarray):
-            if not np.array_equal(x, y):
-                return False
-        elif x != y:
-            return False
-    return True
-
-
-class ArmReport(NamedTuple):
-    """What one arm's safety layer decided at one tick."""
-
-    fault: Fault
-    message: str
-    afc_active: tuple[bool, bool]
-    desired_force_n: Array  # (2,)
-    compliance_m_per_n: Array  # (2,)
-    barrier_active: bool
-    """The sclera-force guard bound the command (bit 0 of ``guards``)."""
-    correction: float
-    """|W J (q_dot - q_dot_free)| [m/s]: how far the applied motion is from the nominal one's
-    unconstrained least-squares tracking (angular rows weighted as in the QP). Zero when AFC,
-    barrier and limits all leave the command alone; the roll SHER cannot make does not count."""
-    qp_status: str
-    joint_velocity: Array  # (5,) what was sent
-    applied_twist: Array  # (6,) J q_dot
-    desired_twist: Array  # (6,) after Eq. (10)
-    guards: int = 0
-    """Bit i set: guard GUARD_NAMES[i] (sclera, retina, tip_force, near_retina_speed, depth)
-    bound the command this tick."""
-    retracting: bool = False
-    """The operator's retract command was on (the minimum insertion lifted)."""
-
-    def __eq__(self, other: object) -> bool:
-        return _fields_equal(self, other)
-
-
-    @property
-    def intervened(self) -> bool:
-        return bool(self.fault or any(self.afc_active) or self.guards
-                    or self.correction > 1e-4)
-
-    @property
-    def guard_names(self) -> tuple[str, ...]:
-        """The guards that bound the command this tick, by name."""
-        return tuple(n for i, n in enumerate(GUARD_NAMES) if self.guards >> i & 1)
 
 
 class ArmSafety:
@@ -242,11 +127,10 @@ class ArmSafety:
 
     def step(self, nominal: Array, reading: ArmInput | None, t_s: float) -> tuple[Array, ArmReport]:
         """One tick: nominal body twist (6,) [m/s, rad/s] -> joint velocities (5,)."""
-        cfg = self.config
         nominal = np.asarray(nominal, dtype=float)
         bad = self._bad_command(nominal)
         if bad:
-            if cfg.mode is not SafetyMode.BARRIER:
+            if self.config.mode is not SafetyMode.BARRIER:
                 return self._stop(Fault.BAD_COMMAND, bad, np.zeros(6))
             # barrier mode brakes through the guards: a stop is a velocity step too, which a
             # damped port turns into a force jump
@@ -257,47 +141,19 @@ class ArmSafety:
             return self._stop(fault, f"{bad}; {stale}" if bad else stale, nominal)
         assert reading is not None
         force = np.asarray(reading.sclera_force, dtype=float)
-        q = np.asarray(reading.q, dtype=float)
         fx, fy = float(force[0]), float(force[1])
-
-        active = (False, False)
-        f_d: Array = _ZERO2
-        desired: Array
-        if bad:
-            desired = nominal
-        elif cfg.mode is not SafetyMode.OFF:
-            ox = self.axes[0].step(fx, t_s, self.dt)
-            oy = self.axes[1].step(fy, t_s, self.dt)
-            active = (ox.active, oy.active)
-            f_d = np.array([ox.desired_force_n, oy.desired_force_n])
-            desired = hybrid_twist(nominal, self._scaling, active,
-                                   (ox.velocity_mps, oy.velocity_mps))
-        else:
-            desired = self._scaling * nominal
+        active, f_d, desired = self._desired(nominal, fx, fy, t_s, bool(bad))
         alpha = np.array([self.axes[0].alpha, self.axes[1].alpha])
         depth = float(reading.insertion_depth)
         if not math.isfinite(depth):
             depth = 0.0
-        b = self._buf
-        sc = b.scalars
-        sc[kernel.S_DEPTH] = depth
-        sc[kernel.S_RETRACT] = float(self.retracting)
-        if sc[kernel.S_GUARDS]:
-            self._guard_state(fx, fy, float(reading.force_stamp_s), reading, t_s)
-        rows = kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.state, b.jac,
-                              b.P, b.c, b.G, b.upper, b.lower, b.groups)
-        res = self._solve(rows) if rows >= 0 else QPResult(None, "infeasible")
-        fault, message = (Fault.BAD_COMMAND, bad + "; braking") if bad else (Fault.OK, "")
-        if (res.qd is None and res.status == "infeasible" and rows > 0
-                and cfg.on_infeasible == "relax"):
-            res = self._solve(rows, soft=True)
-            relaxed = f"guards relaxed ({rows} rows infeasible)"
-            fault, message = ((fault, f"{message}, {relaxed}") if bad
-                              else (Fault.GUARDS_RELAXED, relaxed))
+        rows = self._prepare(reading, force, desired, depth, t_s)
+        res, fault, message = self._solve_relaxing(rows, bad)
         if res.qd is None:
             fault = Fault.INFEASIBLE if res.status == "infeasible" else Fault.SOLVER_FAILURE
             why = f"{rows} guard rows" if rows >= 0 else "joint bounds crossed: a joint is past its limit"
             return self._stop(fault, f"QP {res.status} ({why})", nominal)
+        b = self._buf
         qd, applied, rate_x, rate_y, guards, correction = kernel.finish(
             res.qd, b.jac, b.P, b.G, b.upper, b.lower, rows, b.groups, self._weights,
             self._scaling * nominal, depth, active[0] or active[1])
@@ -305,6 +161,48 @@ class ArmSafety:
         report = ArmReport(fault, message, active, f_d, alpha, bool(guards & 1), correction,
                            res.status, qd, applied, desired, guards, self.retracting)
         return qd, report
+
+    def _desired(self, nominal: Array, fx: float, fy: float, t_s: float,
+                 bad: bool) -> tuple[tuple[bool, bool], Array, Array]:
+        """Step 1: the AFC's switching and Eq. (10). (active axes, f_d (2,), desired twist)."""
+        if bad:
+            return (False, False), _ZERO2, nominal
+        if self.config.mode is SafetyMode.OFF:
+            return (False, False), _ZERO2, self._scaling * nominal
+        ox = self.axes[0].step(fx, t_s, self.dt)
+        oy = self.axes[1].step(fy, t_s, self.dt)
+        active = (ox.active, oy.active)
+        f_d = np.array([ox.desired_force_n, oy.desired_force_n])
+        desired = hybrid_twist(nominal, self._scaling, active, (ox.velocity_mps, oy.velocity_mps))
+        return active, f_d, desired
+
+    def _prepare(self, reading: ArmInput, force: Array, desired: Array, depth: float,
+                 t_s: float) -> int:
+        """Steps 2-3 into the buffers (guard rows in barrier mode, the QP): the number of guard
+        rows, or -1 when the joint bounds cross (kernel.prepare)."""
+        b = self._buf
+        sc = b.scalars
+        sc[kernel.S_DEPTH] = depth
+        sc[kernel.S_RETRACT] = float(self.retracting)
+        if sc[kernel.S_GUARDS]:
+            self._guard_state(float(force[0]), float(force[1]), float(reading.force_stamp_s),
+                              reading, t_s)
+        q = np.asarray(reading.q, dtype=float)
+        return kernel.prepare(q, force, desired, self._weights, b.limits, sc, b.state, b.jac,
+                              b.P, b.c, b.G, b.upper, b.lower, b.groups)
+
+    def _solve_relaxing(self, rows: int, bad: str) -> tuple[QPResult, Fault, str]:
+        """The QP; if the guards make it infeasible and ``on_infeasible`` is "relax", again with
+        the guard rows soft. (result, fault, message) of a solved tick."""
+        res = self._solve(rows) if rows >= 0 else QPResult(None, "infeasible")
+        fault, message = (Fault.BAD_COMMAND, bad + "; braking") if bad else (Fault.OK, "")
+        if (res.qd is None and res.status == "infeasible" and rows > 0
+                and self.config.on_infeasible == "relax"):
+            res = self._solve(rows, soft=True)
+            relaxed = f"guards relaxed ({rows} rows infeasible)"
+            fault, message = ((fault, f"{message}, {relaxed}") if bad
+                              else (Fault.GUARDS_RELAXED, relaxed))
+        return res, fault, message
 
     def _stale(self, reading: ArmInput | None, t_s: float) -> str:
         """Why the readings cannot be used, or "" when they can."""
@@ -356,42 +254,16 @@ class ArmSafety:
                           r[3], np.asarray(reading.tip_pose, dtype=float), tip)
 
 
-@dataclass(frozen=True)
-class PairReport:
-    right: ArmReport
-    left: ArmReport
-
-    def __getitem__(self, arm: str) -> ArmReport:
-        return self.right if arm == "right" else self.left
-
-    def features(self) -> dict[str, NDArray[np.float32]]:
-        """The ``safety.*`` features of sherlearn.features, as float32 arrays."""
-        r, lf = self.right, self.left
-        f32 = np.float32
-        return {
-            "safety.applied_joint_velocity": np.concatenate([r.joint_velocity, lf.joint_velocity]).astype(f32),
-            "safety.applied_twist": np.concatenate([r.applied_twist, lf.applied_twist]).astype(f32),
-            "safety.afc_active": np.array([*r.afc_active, *lf.afc_active], dtype=f32),
-            "safety.desired_force": np.concatenate([r.desired_force_n, lf.desired_force_n]).astype(f32),
-            "safety.compliance": np.concatenate([r.compliance_m_per_n, lf.compliance_m_per_n]).astype(f32),
-            "safety.barrier_active": np.array([r.barrier_active, lf.barrier_active], dtype=f32),
-            "safety.correction": np.array([r.correction, lf.correction], dtype=f32),
-            "safety.fault": np.array([int(r.fault), int(lf.fault)], dtype=f32),
-            "safety.guards": np.array([r.guards, lf.guards], dtype=f32),
-            "safety.retracting": np.array([r.retracting, lf.retracting], dtype=f32),
-        }
-
-
 class SafetyLayer:
     """Both arms' safety layers; the pair entry point used by every loop.
 
     Args:
         mode: ``"barrier"`` (default), ``"paper"`` or ``"off"``.
-        dt_s: control period [s].
+        dt_s: control period [s] (default sherlearn.params.CONTROL_DT_S).
         config: per-arm settings; ``mode`` overrides their mode.
     """
 
-    def __init__(self, mode: str | SafetyMode = SafetyMode.BARRIER, dt_s: float = 0.01,
+    def __init__(self, mode: str | SafetyMode = SafetyMode.BARRIER, dt_s: float = CONTROL_DT_S,
                  config: SafetyConfig | None = None) -> None:
         self.mode = SafetyMode.parse(mode)
         base = config or SafetyConfig()
