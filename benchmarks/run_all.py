@@ -93,6 +93,9 @@ _NOTES = """
 - `profile_tick.py`: where the closed loop's time goes, by stage (wall clock; table above).
 - `afc_tuning.py`: the K_f x Gamma sweep behind the AFC gains (sherlearn/safety/afc.py).
 - `teleop_conditions.py`: the four in-silico conditions, BMAC/BMAT x sitting/standing.
+- `golden_frames.py`: seeded episodes kept frame by frame; `--compare OLD.npz` says whether a change kept them bit for bit.
+- `code_size.py`: module and function sizes of the package (the figures `tests/test_layout.py` holds).
+- `stress.py`: the hostile-command drivers behind `safety_stress.py` and `safety_plants.py` (was `sherlearn/safety/stress.py`).
 """
 
 

@@ -1,8 +1,16 @@
 """sherlearn: learning from demonstration on a bimanual SHER pair with adaptive sclera force
 control in the loop of every action.
 
-Light on import: ``import sherlearn`` loads nothing heavy (not even gymnasium). See
-sherlearn.env, sherlearn.safety, sherlearn.teleop, sherlearn.policies.
+Light on import: ``import sherlearn`` loads nothing heavy (not even gymnasium).
+
+The packages, in the order the data flows (each a layer that imports only those below it;
+tests/test_layout.py holds the order): who drives (sherlearn.teleop: operators and devices;
+sherlearn.policies: checkpoints, inference only; sherlearn.agents: the one registry of both) ->
+sherlearn.safety (the only way to a robot) -> sherlearn.robot (the backend protocol, the control
+loop, the one episode runner; the MuJoCo pair in robot.sim, the real one in robot.ros) under
+sherlearn.env (one environment over any backend, make_env) -> sherlearn.record (datasets, logs)
+-> sherlearn.train -> a policy -> sherlearn.evaluate, sherlearn.metrics, sherlearn.report. The
+limits and the control rate are stated once, in sherlearn.params.
 
 Importing it registers ``sherlearn/VesselFollowing-v0`` with gymnasium: at once if gymnasium
 is already imported, else the moment gymnasium's registry is (an import hook that registers

@@ -1,4 +1,11 @@
-"""The simulated SHER pair and the vessel-following environment.
+"""The vessel-following environment: one class over any robot backend.
+
+:class:`~sherlearn.env.vessel_env.VesselFollowingEnv` runs a trial on a
+:class:`~sherlearn.robot.RobotBackend` (the MuJoCo pair of :mod:`sherlearn.robot.sim` or the
+real pair of :mod:`sherlearn.robot.ros`) with the safety layer in the loop; the task it scores
+comes from a task source (:mod:`~sherlearn.env.task`). One factory builds it from a config:
+:func:`sherlearn.env.factory.make_env` (``EnvConfig``); the gym id wraps the same factory.
+:mod:`~sherlearn.env.standin` is the ROS node that plays the robots with the MuJoCo pair.
 
 Importing this package (or ``sherlearn``: see its docstring) registers
 ``sherlearn/VesselFollowing-v0`` with gymnasium by its entry-point string; nothing else loads

@@ -11,7 +11,8 @@
   and the benchmarks' stress drivers all use it);
 - :mod:`~sherlearn.robot.sim`: the MuJoCo pair; :mod:`~sherlearn.robot.ros`: the real pair.
 
-Nothing in this layer imports the environment, the operators or the policies.
+Nothing in this layer imports the environment, the operators or the policies, and the backend
+protocol imports no backend (tests/test_layout.py holds both).
 """
 
 from sherlearn.robot.backend import RobotBackend
