@@ -1,6 +1,6 @@
 """BC training throughput on 2 CPUs (samples per second), next to lerobot's ACT on the same data.
 
-    dataset (recorded here, or --dataset) -> sherlearn.policies.training.fit
+    dataset (recorded here, or --dataset) -> sherlearn.train.loop.fit
         ours: BC (MLP 256x3, batch 256), in-memory window sampling
         peer: lerobot's ACTPolicy, forward/backward with its own loss, same data and sampler,
               sherlearn's CPU-sized ACT (dim_model 128, chunk 20), batch 256
@@ -29,7 +29,8 @@ from _common import line, machine  # noqa: E402
 
 
 def _rate(learner: object, batch: int, steps: int, warm: int = 3) -> float:
-    from sherlearn.policies.training import TrainConfig, fit
+    from sherlearn.train.config import TrainConfig
+    from sherlearn.train.loop import fit
 
     with tempfile.TemporaryDirectory() as tmp:
         cfg = TrainConfig(steps=warm, batch_size=batch, warmup_steps=0)
@@ -40,7 +41,7 @@ def _rate(learner: object, batch: int, steps: int, warm: int = 3) -> float:
 
 
 def _lerobot_loader_rate(root: Path, batch: int, batches: int) -> float:
-    from sherlearn.policies.data import open_dataset
+    from sherlearn.train.data import open_dataset
 
     ds0 = open_dataset(root)
     fps = ds0.fps
@@ -65,9 +66,9 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100, help="timed BC steps (default 100)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from sherlearn.policies.bc import BCLearner
-    from sherlearn.policies.data import load_columns
-    from sherlearn.policies.lerobot_policies import LerobotLearner
+    from sherlearn.train.bc import BCLearner
+    from sherlearn.train.data import load_columns
+    from sherlearn.train.lerobot import LerobotLearner
 
     print(f"machine: {machine()}; torch threads {args.threads}")
     with tempfile.TemporaryDirectory() as tmp:

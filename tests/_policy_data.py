@@ -7,6 +7,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import sherlearn.env  # noqa: F401 - registers the environment
+from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.record import EpisodeWriter
 from sherlearn.robot.runner import run_episode
 from sherlearn.teleop.scripted import ScriptedSurgeon
@@ -16,7 +17,7 @@ def record_scripted(root: Path, seeds: list[int], time_limit_s: float = 60.0) ->
     """Scripted-surgeon episodes (barrier mode) as a LeRobot dataset at ``root``."""
     env = gym.make("sherlearn/VesselFollowing-v0", safety="barrier",
                    time_limit_s=time_limit_s).unwrapped
-    writer = EpisodeWriter.create(root, fps=100, use_video=False, checkpoint_every=len(seeds))
+    writer = EpisodeWriter.create(root, fps=CONTROL_RATE_HZ, use_video=False, checkpoint_every=len(seeds))
     surgeon = ScriptedSurgeon()
     try:
         for seed in seeds:

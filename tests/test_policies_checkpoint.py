@@ -127,7 +127,7 @@ def test_targets_are_the_nominal_action_not_the_applied_twist(bc_ckpt: Path) -> 
     from safetensors.torch import load_file
 
     from sherlearn.features import ACTION_FEATURE
-    from sherlearn.policies.data import load_columns
+    from sherlearn.train.data import load_columns
 
     cfg = json.loads((bc_ckpt / "config.json").read_text())
     assert cfg["features"]["action"]["names"] == list(ACTION_FEATURE.names)

@@ -43,8 +43,9 @@ def test_trains_with_its_own_loss_and_acts_in_the_env(demos: Path, tmp_path: Pat
 
 
 def test_act_uses_state_and_sclera_force(demos: Path, tmp_path: Path) -> None:
-    from sherlearn.policies.data import load_columns
-    from sherlearn.policies.lerobot_policies import ENV_STATE, LerobotLearner
+    from sherlearn.policies.lerobot_policies import ENV_STATE
+    from sherlearn.train.data import load_columns
+    from sherlearn.train.lerobot import LerobotLearner
 
     learner = LerobotLearner.create("act", load_columns(demos), chunk=5)
     feats = learner.module.policy.config.input_features
@@ -64,8 +65,8 @@ def test_images_flag_without_cameras_is_a_one_line_error(demos: Path, tmp_path: 
 
 def test_temporal_ensembling_is_acts_own(demos: Path) -> None:
     from sherlearn.errors import ConfigError
-    from sherlearn.policies.data import load_columns
-    from sherlearn.policies.lerobot_policies import LerobotLearner
+    from sherlearn.train.data import load_columns
+    from sherlearn.train.lerobot import LerobotLearner
 
     cols = load_columns(demos)
     cfg = LerobotLearner.create("act", cols, chunk=6, temporal_ensemble=0.01).module.policy.config

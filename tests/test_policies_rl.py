@@ -61,7 +61,7 @@ def test_trains_behind_the_shield_counts_interventions_and_resumes(
 def test_replay_buffer_round_trip_keeps_the_newest_rows(new_size: int) -> None:
     from stable_baselines3 import SAC
 
-    from sherlearn.policies.rl import _replay_from_flat, _replay_to_flat
+    from sherlearn.train.rl_state import _replay_from_flat, _replay_to_flat
 
     def model(size: int) -> SAC:
         return SAC("MlpPolicy", gym.make("Pendulum-v1"), buffer_size=size, learning_starts=10**6,
@@ -85,7 +85,7 @@ def test_replay_buffer_round_trip_keeps_the_newest_rows(new_size: int) -> None:
 
 
 def test_shield_counter_reads_the_safety_report() -> None:
-    from sherlearn.policies.rl import ShieldStats
+    from sherlearn.train.shield import ShieldStats
 
     env = gym.make("sherlearn/VesselFollowing-v0", time_limit_s=0.3).unwrapped
     env.reset(seed=0)

@@ -22,29 +22,44 @@ from sherlearn.commands._args import (
     positive_int,
     seed,
 )
+from sherlearn.policies.algorithms import ALGORITHMS
+from sherlearn.train.config import (
+    RL_KINDS,
+    SUPERVISED,
+    SUPERVISED_KINDS,
+    ModelOptions,
+    RLConfig,
+    TrainConfig,
+    supervised_defaults,
+)
 
-SUPERVISED = ("bc", "act", "diffusion")
-RL = ("sac", "ppo")
+DESCRIPTION = (
+    "Train a policy that outputs the nominal 12-D twist. bc/act/diffusion learn from a LeRobot "
+    "dataset recorded by `sherlearn record`; sac/ppo learn in the MuJoCo environment behind the "
+    "safety layer (the shield), optionally warm-started from a dataset. The checkpoint "
+    "(config.json + model.safetensors) goes to --output and loads with `sherlearn eval --policy "
+    "OUTPUT`. Run across processes with `accelerate launch --multi_gpu --num_processes N "
+    "--num_machines 1 --mixed_precision no --dynamo_backend no -m sherlearn.cli train ...` "
+    "(CPU-only machines too).")
+
+
+def _per_kind(field: str) -> str:
+    """``bc 5000, act 3000, ...``: the supervised kinds' defaults of ``field``."""
+    return ", ".join(f"{d.kind} {getattr(d, field):g}" for d in SUPERVISED)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "train", help="train a policy (bc, act, diffusion from a dataset; sac, ppo in the env)",
-        description="Train a policy that outputs the nominal 12-D twist. bc/act/diffusion learn "
-        "from a LeRobot dataset recorded by `sherlearn record`; sac/ppo learn in the MuJoCo "
-        "environment behind the safety layer (the shield), optionally warm-started from a "
-        "dataset. The checkpoint (config.json + model.safetensors) goes to --output and loads "
-        "with `sherlearn eval --policy OUTPUT`. Run across processes with `accelerate launch "
-        "--multi_gpu --num_processes N --num_machines 1 --mixed_precision no --dynamo_backend no "
-        "-m sherlearn.cli train ...` (CPU-only machines too).",
-    )
+        description=DESCRIPTION)
     p.add_argument("--dataset", type=Path, help="LeRobot dataset folder (required for "
                    "bc/act/diffusion; optional warm start for sac/ppo)")
-    p.add_argument("--policy", required=True, choices=[*SUPERVISED, *RL], help="what to train")
+    p.add_argument("--policy", required=True, choices=[*SUPERVISED_KINDS, *RL_KINDS],
+                   help="what to train")
     p.add_argument("--output", type=Path, required=True, help="checkpoint folder")
     p.add_argument("--steps", type=positive_int, default=None,
-                   help="optimizer steps (bc/act/diffusion; default 5000/3000/3000) or env steps "
-                   "(sac/ppo; default 20000)")
+                   help=f"optimizer steps (default {_per_kind('steps')}) or env steps "
+                   f"(sac/ppo; default {RLConfig.total_steps})")
     p.add_argument("--seed", type=seed, default=0, help="seed (default 0)")
     p.add_argument("--resume", action="store_true",
                    help="continue the training saved in --output up to --steps")
@@ -52,11 +67,23 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="train afresh into an --output that already holds files (overwrites "
                    "its checkpoint)")
     p.add_argument("--batch-size", type=positive_int, default=None,
-                   help="batch per process (default bc 256, act/diffusion 64, sac 256)")
-    p.add_argument("--lr", type=positive_float, default=None, help="learning rate (per-policy default)")
+                   help=f"batch per process (default {_per_kind('batch_size')}, "
+                   f"{', '.join(f'{a.name} {a.batch_size}' for a in ALGORITHMS)})")
+    p.add_argument("--lr", type=positive_float, default=None,
+                   help=f"learning rate (default {_per_kind('lr')}, sac/ppo {RLConfig.lr:g})")
     p.add_argument("--schedule", default="cosine", choices=["cosine", "constant"],
-                   help="learning rate after a 100-step warm-up: cosine decay to 10%% over --steps "
-                   "(default; --resume to a new --steps re-shapes what is left) or constant")
+                   help=f"learning rate after a {TrainConfig.warmup_steps}-step warm-up: cosine "
+                   "decay to 10%% over --steps (default; --resume to a new --steps re-shapes what "
+                   "is left) or constant")
+    _supervised_arguments(p)
+    _rl_arguments(p)
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="torch CPU threads per process (default 1: on a shared CPU more threads spin)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _supervised_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--chunk", type=positive_int, default=None,
                    help="actions predicted per observation (bc default 1; act default 20; "
                    "diffusion horizon default 16)")
@@ -72,16 +99,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="act/diffusion: also use the dataset's camera features (default: state "
                    "only)")
     p.add_argument("--save-every", type=nonnegative_int, default=0, help="checkpoint every N steps (0: end)")
-    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
-                   help="sac/ppo: safety-layer mode of the shield (default barrier)")
-    p.add_argument("--episode-s", type=positive_float, default=15.0,
-                   help="sac/ppo: episode length in simulated seconds (default 15)")
-    p.add_argument("--warm-start-steps", type=nonnegative_int, default=2000,
-                   help="sac/ppo with --dataset: supervised steps on the demonstrations before RL")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="torch CPU threads per process (default 1: on a shared CPU more threads spin)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+
+
+def _rl_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--safety", default=RLConfig.safety, choices=["barrier", "paper", "off"],
+                   help=f"sac/ppo: safety-layer mode of the shield (default {RLConfig.safety})")
+    p.add_argument("--episode-s", type=positive_float, default=RLConfig.episode_s,
+                   help=f"sac/ppo: episode length in simulated seconds (default "
+                   f"{RLConfig.episode_s:g})")
+    p.add_argument("--warm-start-steps", type=nonnegative_int, default=RLConfig.warm_start_steps,
+                   help="sac/ppo with --dataset: supervised steps on the demonstrations before RL "
+                   f"(default {RLConfig.warm_start_steps})")
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -91,7 +119,7 @@ def _check(args: argparse.Namespace) -> None:
     if args.resume and args.force:
         raise ConfigError("--resume continues the checkpoint in --output and --force replaces "
                           "it: pass one of them")
-    if args.policy in SUPERVISED and args.dataset is None:
+    if args.policy in SUPERVISED_KINDS and args.dataset is None:
         raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset from "
                           "`sherlearn record`)")
     if args.dataset is not None and not args.dataset.is_dir():
@@ -108,19 +136,44 @@ def _check(args: argparse.Namespace) -> None:
                             force=args.force)
 
 
+def _given(**values: Any) -> dict[str, Any]:
+    """The flags that were given (0 included: refused by the config, not replaced)."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def train_config(args: argparse.Namespace) -> TrainConfig:
+    """The supervised loop's settings: the flags given, else the kind's defaults."""
+    d = supervised_defaults(args.policy)
+    return TrainConfig(**{"steps": d.steps, "batch_size": d.batch_size, "lr": d.lr,
+                          **_given(steps=args.steps, batch_size=args.batch_size, lr=args.lr)},
+                       seed=args.seed, save_every=args.save_every,
+                       cosine=args.schedule == "cosine")
+
+
+def rl_config(args: argparse.Namespace) -> RLConfig:
+    """RL's settings: the flags given, else :class:`RLConfig`'s defaults."""
+    return RLConfig(algo=args.policy, seed=args.seed, safety=args.safety,
+                    episode_s=args.episode_s,
+                    warm_start_steps=args.warm_start_steps if args.dataset else 0,
+                    **_given(total_steps=args.steps, batch_size=args.batch_size, lr=args.lr))
+
+
 def run(args: argparse.Namespace) -> int:
     _check(args)
     import torch
 
     torch.set_num_threads(args.threads or 1)
-    if args.policy in SUPERVISED:
-        from sherlearn.policies.train import train_supervised
+    if args.policy in SUPERVISED_KINDS:
+        from sherlearn.train.supervised import train_supervised
 
-        res: Any = train_supervised(args)
+        model = ModelOptions(args.chunk, args.n_action_steps, args.images, args.temporal_ensemble)
+        res: Any = train_supervised(args.policy, args.dataset, args.output, train_config(args),
+                                    model, args.fps, args.resume, not args.no_progress)
     else:
-        from sherlearn.policies.rl import train_rl
+        from sherlearn.train.rl import train_rl
 
-        res = train_rl(args)
+        res = train_rl(rl_config(args), args.output, args.dataset, args.resume,
+                       not args.no_progress)
     if os.environ.get("RANK", "0") == "0":  # under accelerate launch, the main process only
         print(res.summary())
     return 0

@@ -24,7 +24,6 @@ and ``normalization.safetensors`` (see :mod:`sherlearn.policies.checkpoint`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +32,8 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from sherlearn.errors import ConfigError
 from sherlearn.policies.checkpoint import Normalizer
-from sherlearn.policies.data import ACTION_KEY, Columns, window
+from sherlearn.policies.specs import ACTION_KEY
 
 STATE, FORCE = "observation.state", "observation.sclera_force"
 ENV_STATE = "observation.environment_state"  # lerobot's key for the sclera force here
@@ -55,7 +53,7 @@ DIFFUSION_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dict[str, Any]
+def lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dict[str, Any]
                     ) -> Any:
     from lerobot.configs.types import FeatureType, PolicyFeature
 
@@ -176,80 +174,6 @@ class LerobotModule(nn.Module):
         return loss, {k: float(v) for k, v in (info or {}).items() if isinstance(v, int | float | np.number)}
 
 
-@dataclass
-class LerobotLearner:
-    """ACT or diffusion on the columns of a dataset."""
-
-    kind: str
-    columns: Columns
-    overrides: dict[str, Any]
-    module: LerobotModule
-
-    @classmethod
-    def create(cls, kind: str, columns: Columns, chunk: int | None = None,
-               n_action_steps: int | None = None, images: bool = False,
-               temporal_ensemble: float | None = None) -> LerobotLearner:
-        if images:
-            if not columns.image_keys:
-                raise ConfigError(f"--images: dataset {columns.root} has no camera features")
-            raise ConfigError("--images: camera features are not wired into the in-memory "
-                              "sampler yet; train state-only (drop --images)")
-        over = dict(ACT_DEFAULTS if kind == "act" else DIFFUSION_DEFAULTS)
-        size_key = "chunk_size" if kind == "act" else "horizon"
-        if chunk:
-            over[size_key] = chunk
-        if n_action_steps:
-            over["n_action_steps"] = n_action_steps
-        over["n_action_steps"] = min(over["n_action_steps"], over[size_key])
-        if temporal_ensemble is not None:
-            if kind != "act":
-                raise ConfigError("--temporal-ensemble is ACT's; diffusion replans every "
-                                  "--n-action-steps")
-            over.update(temporal_ensemble_coeff=temporal_ensemble, n_action_steps=1)
-        shapes = {STATE: columns.specs[STATE].shape, ENV_STATE: columns.specs[FORCE].shape,
-                  ACTION_KEY: columns.specs[ACTION_KEY].shape}
-        stats = {STATE: columns.stats[STATE], ENV_STATE: columns.stats[FORCE],
-                 ACTION_KEY: columns.stats[ACTION_KEY]}
-        try:
-            lr_cfg = _lerobot_config(kind, shapes, over)
-        except (ValueError, NotImplementedError) as err:
-            raise ConfigError(f"lerobot {kind} config: {err}") from err
-        return cls(kind, columns, over, LerobotModule(kind, lr_cfg, shapes, stats))
-
-    @property
-    def _cfg(self) -> Any:
-        return self.module.policy.config
-
-    def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
-        c, cfg = self.columns, self._cfg
-        idx = rng.integers(0, c.num_frames, size=batch_size)
-        act, pad = window(c.arrays[ACTION_KEY], idx, np.asarray(cfg.action_delta_indices),
-                          c.ep_start, c.ep_end)
-        out = {ACTION_KEY: torch.from_numpy(act), "action_is_pad": torch.from_numpy(pad)}
-        obs_offsets = cfg.observation_delta_indices
-        for src, dst in ((STATE, STATE), (FORCE, ENV_STATE)):
-            if obs_offsets is None:
-                out[dst] = torch.from_numpy(c.arrays[src][idx])
-            else:
-                val, _ = window(c.arrays[src], idx, np.asarray(obs_offsets), c.ep_start, c.ep_end)
-                out[dst] = torch.from_numpy(val)
-        return out
-
-    def checkpoint_config(self) -> dict[str, Any]:
-        specs = self.columns.specs
-        return {
-            "kind": self.kind,
-            "features": {"inputs": {STATE: specs[STATE].to_json(), FORCE: specs[FORCE].to_json()},
-                         "action": specs[ACTION_KEY].to_json()},
-            "model": {"lerobot_overrides": self.overrides,
-                      "lerobot_type": self._cfg.type,
-                      "shapes": {STATE: list(specs[STATE].shape), ENV_STATE: list(specs[FORCE].shape),
-                                 ACTION_KEY: list(specs[ACTION_KEY].shape)}},
-            "dataset": {"root": self.columns.root, "frames": self.columns.num_frames,
-                        "episodes": self.columns.num_episodes, "fps": self.columns.fps},
-        }
-
-
 class LerobotActor:
     """Acting through lerobot's ``select_action`` (its own action queue / observation history)."""
 
@@ -271,6 +195,6 @@ def build(config: dict[str, Any]) -> tuple[nn.Module, Callable[[], LerobotActor]
     m = config["model"]
     kind = config["kind"]
     shapes = {k: tuple(v) for k, v in m["shapes"].items()}
-    module = LerobotModule(kind, _lerobot_config(kind, shapes, dict(m["lerobot_overrides"])),
+    module = LerobotModule(kind, lerobot_config(kind, shapes, dict(m["lerobot_overrides"])),
                            shapes)
     return module, lambda: LerobotActor(module)

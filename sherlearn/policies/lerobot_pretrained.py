@@ -27,7 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import CheckpointError
-from sherlearn.policies.data import ACTION_KEY, FeatureSpec
+from sherlearn.policies.policy import Policy, check_features
+from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
 
 CONFIG = "config.json"
 PREPROCESSOR = "policy_preprocessor.json"
@@ -71,31 +72,47 @@ class PretrainedActor:
 
 
 def load(folder: Path, expect_features: Any = None) -> Any:
-    """The lerobot policy in ``folder`` as a :class:`sherlearn.policies.loader.Policy`.
+    """The lerobot policy in ``folder`` as a :class:`sherlearn.policies.policy.Policy`.
 
     Raises:
         CheckpointError: no processor files, a config or weights lerobot cannot read, or
             features that do not match the environment's (the message names them).
     """
-    from sherlearn.policies.loader import Policy, check_features
-
     if not (folder / PREPROCESSOR).is_file():
         raise CheckpointError(f"{folder} is a lerobot policy without its processors "
                               f"({PREPROCESSOR}: its normalisation); pass the pretrained_model "
                               "folder that lerobot-train wrote")
+    cfg = _read_config(folder)
+    inputs, action = _features(folder, cfg)
+    check_features(folder, inputs, action, expect_features)
+    cfg.device = "cpu"
+    policy, pre, post = _instantiate(folder, cfg)
+    policy.eval()
+    config = {"kind": f"lerobot:{cfg.type}", "lerobot_config": json.loads(
+        (folder / CONFIG).read_text())}
+    actor = PretrainedActor(policy, pre, post, tuple(inputs))
+    return Policy(config["kind"], actor, inputs, action, config, folder)
+
+
+def _read_config(folder: Path) -> Any:
+    """lerobot's ``PreTrainedConfig`` of ``folder``."""
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     try:
         from lerobot.configs.policies import PreTrainedConfig
-        from lerobot.configs.types import FeatureType
-        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
     except ImportError as err:
         raise CheckpointError(f"{folder} is a lerobot policy; loading it needs lerobot "
                               f"({err})") from None
     try:
-        cfg = PreTrainedConfig.from_pretrained(folder)
+        return PreTrainedConfig.from_pretrained(folder)
     except Exception as err:  # noqa: BLE001 - draccus and lerobot raise many kinds
         raise CheckpointError(f"{folder}/{CONFIG}: lerobot cannot read it "
                               f"({' '.join(str(err).split())[:200]})") from None
+
+
+def _features(folder: Path, cfg: Any) -> tuple[dict[str, FeatureSpec], FeatureSpec]:
+    """Its input and action specs (by key and shape); camera inputs are refused."""
+    from lerobot.configs.types import FeatureType
+
     inputs = {k: FeatureSpec(k, tuple(int(s) for s in ft.shape))
               for k, ft in cfg.input_features.items()}
     visual = [k for k, ft in cfg.input_features.items() if ft.type is FeatureType.VISUAL]
@@ -106,9 +123,13 @@ def load(folder: Path, expect_features: Any = None) -> Any:
     act = cfg.output_features.get(ACTION_KEY)
     if act is None:
         raise CheckpointError(f"{folder}/{CONFIG} has no {ACTION_KEY!r} output feature")
-    action = FeatureSpec(ACTION_KEY, tuple(int(s) for s in act.shape))
-    check_features(folder, inputs, action, expect_features)
-    cfg.device = "cpu"
+    return inputs, FeatureSpec(ACTION_KEY, tuple(int(s) for s in act.shape))
+
+
+def _instantiate(folder: Path, cfg: Any) -> tuple[Any, Any, Any]:
+    """The policy with its weights and its pre- and post-processors, on the CPU."""
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
     try:
         policy = get_policy_class(cfg.type).from_pretrained(folder, config=cfg)
         pre, post = make_pre_post_processors(
@@ -121,8 +142,4 @@ def load(folder: Path, expect_features: Any = None) -> Any:
         raise CheckpointError(f"{folder}: lerobot cannot load the {cfg.type!r} policy "
                               f"({type(err).__name__}: {' '.join(str(err).split())[:200]})"
                               ) from None
-    policy.eval()
-    config = {"kind": f"lerobot:{cfg.type}", "lerobot_config": json.loads(
-        (folder / CONFIG).read_text())}
-    actor = PretrainedActor(policy, pre, post, tuple(inputs))
-    return Policy(config["kind"], actor, inputs, action, config, folder)
+    return policy, pre, post

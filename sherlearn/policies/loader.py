@@ -12,23 +12,20 @@ A folder that lerobot's own trainer wrote (``lerobot-train``'s ``pretrained_mode
 ``from_pretrained`` and its processors (:mod:`sherlearn.policies.lerobot_pretrained`); its kind
 is ``lerobot:<type>``.
 
-The feature check: the checkpoint names the input features it was trained on (keys, shapes,
-element names). They must match the environment's (by default sherlearn's data contract,
-:mod:`sherlearn.features`); a mismatch is refused with a :class:`CheckpointError` naming it.
+The feature check (:func:`sherlearn.policies.policy.check_features`): the checkpoint's input
+features must match the environment's; a mismatch is refused with a :class:`CheckpointError`.
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from sherlearn.errors import CheckpointError
-from sherlearn.policies.data import ACTION_KEY, FeatureSpec
+from sherlearn.policies.policy import ExpectFeatures, Policy, check_features
+from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
 
 # kind -> module with build(config) -> (module, make_actor)
 KINDS: dict[str, str] = {
@@ -38,106 +35,6 @@ KINDS: dict[str, str] = {
     "sac": "sherlearn.policies.rl",
     "ppo": "sherlearn.policies.rl",
 }
-
-ExpectFeatures = Mapping[str, Any]  # key -> shape tuple, FeatureSpec, or gym Box; or a gym Dict
-
-
-class Policy:
-    """A loaded policy: ``policy(observation) -> (12,) float32`` nominal twist; ``reset()``.
-
-    Attributes:
-        kind: ``"bc"``, ``"act"``, ``"diffusion"``, ``"sac"``, ``"ppo"``, or
-            ``"lerobot:<type>"`` for a folder lerobot's trainer wrote.
-        inputs: the observation features it reads (key -> :class:`FeatureSpec`).
-        config: the checkpoint's ``config.json``.
-        path: the checkpoint folder.
-    """
-
-    def __init__(self, kind: str, actor: Any, inputs: dict[str, FeatureSpec],
-                 action: FeatureSpec, config: dict[str, Any], path: Path) -> None:
-        self.kind = kind
-        self._actor = actor
-        self.inputs = inputs
-        self.action = action
-        self.config = config
-        self.path = path
-
-    def reset(self) -> None:
-        """Call at the start of every episode (clears action queues and histories)."""
-        self._actor.reset()
-
-    def __call__(self, observation: Mapping[str, NDArray[np.floating]]) -> NDArray[np.float32]:
-        obs = {}
-        for key, spec in self.inputs.items():
-            if key not in observation:
-                raise CheckpointError(f"policy {self.path} needs observation key {key!r}; the "
-                                      f"observation has {sorted(observation)}")
-            val = np.asarray(observation[key], dtype=np.float32)
-            if val.shape != spec.shape:
-                raise CheckpointError(f"policy {self.path}: observation {key!r} has shape "
-                                      f"{val.shape}, the checkpoint expects {spec.shape}")
-            obs[key] = val
-        out = np.asarray(self._actor(obs), dtype=np.float32).reshape(-1)
-        if out.shape != self.action.shape:
-            raise CheckpointError(f"policy {self.path} produced shape {out.shape}, expected "
-                                  f"{self.action.shape}")
-        return out
-
-    def __repr__(self) -> str:
-        return f"Policy(kind={self.kind!r}, path={str(self.path)!r}, inputs={list(self.inputs)})"
-
-
-def contract_features() -> dict[str, FeatureSpec]:
-    """sherlearn's data contract (the environment's observation and the action) as specs."""
-    from sherlearn.features import FEATURES
-
-    return {f.key: FeatureSpec(f.key, (f.dim,), f.names) for f in FEATURES}
-
-
-def _as_spec(key: str, val: Any) -> FeatureSpec:
-    if isinstance(val, FeatureSpec):
-        return val
-    shape = getattr(val, "shape", val)  # a gym Box, or a shape tuple
-    if isinstance(val, Mapping):  # {"shape": ..., "names": ...}
-        return FeatureSpec.from_json(key, {"names": None, **val})
-    return FeatureSpec(key, tuple(int(s) for s in shape))
-
-
-def _expected(expect: ExpectFeatures | Any | None) -> dict[str, FeatureSpec]:
-    if expect is None:
-        return contract_features()
-    spaces = getattr(expect, "spaces", None)  # gym.spaces.Dict
-    items = spaces.items() if spaces is not None else expect.items()
-    return {k: _as_spec(k, v) for k, v in items}
-
-
-def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: FeatureSpec,
-                   expect: ExpectFeatures | Any | None = None) -> None:
-    """Refuse a checkpoint whose features do not match; the message names each mismatch."""
-    want = _expected(expect)
-    problems = []
-    for key, spec in {**inputs, ACTION_KEY: action}.items():
-        if key == ACTION_KEY and key not in want:
-            want_spec: FeatureSpec | None = contract_features()[ACTION_KEY]
-        else:
-            want_spec = want.get(key)
-        if want_spec is None:
-            problems.append(f"{key!r} is not in the environment's features "
-                            f"({sorted(want)})")
-            continue
-        if spec.shape != want_spec.shape:
-            problems.append(f"{key!r} has shape {spec.shape} in the checkpoint but "
-                            f"{want_spec.shape} in the environment")
-        elif spec.names is not None and want_spec.names is not None and \
-                tuple(spec.names) != tuple(want_spec.names):
-            diff = [f"{a}!={b}" for a, b in zip(spec.names, want_spec.names, strict=True)
-                    if a != b]
-            problems.append(f"{key!r} element names differ: checkpoint vs environment "
-                            f"{', '.join(diff[:4])}")
-    if problems:
-        raise CheckpointError(f"checkpoint {path} does not match the environment's features: "
-                              + "; ".join(problems) + " (retrain on data recorded with this "
-                              "sherlearn, or evaluate in the environment it was trained for)")
 
 
 def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None = None, *,
@@ -166,10 +63,7 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
 
     folder = Path(path)
     if lerobot_pretrained.is_lerobot_pretrained(folder):
-        if threads is not None:
-            import torch
-
-            torch.set_num_threads(threads)
+        _set_threads(threads)
         policy: Policy = lerobot_pretrained.load(folder, expect_features)
         return policy
     config = ckpt.read_config(folder)
@@ -177,19 +71,29 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
     if kind not in KINDS:
         raise CheckpointError(f"{folder}/config.json has kind {kind!r}; known kinds: "
                               f"{sorted(KINDS)}")
+    inputs, action = _features(folder, config)
+    check_features(folder, inputs, action, expect_features)
+    builder: Callable[[dict[str, Any]], tuple[Any, Callable[[], Any]]] = \
+        importlib.import_module(KINDS[kind]).build
+    _set_threads(threads)
+    module, make_actor = builder(config)
+    ckpt.load_weights(folder, module)
+    return Policy(kind, make_actor(), inputs, action, config, folder)
+
+
+def _features(folder: Path, config: dict[str, Any]) -> tuple[dict[str, FeatureSpec], FeatureSpec]:
+    """The input and action specs a checkpoint's config names."""
     feats = config.get("features", {})
     try:
         inputs = {k: FeatureSpec.from_json(k, v) for k, v in feats["inputs"].items()}
         action = FeatureSpec.from_json(ACTION_KEY, feats["action"])
     except (KeyError, TypeError) as err:
         raise CheckpointError(f"{folder}/config.json lacks its feature list ({err})") from err
-    check_features(folder, inputs, action, expect_features)
-    builder: Callable[[dict[str, Any]], tuple[Any, Callable[[], Any]]] = \
-        importlib.import_module(KINDS[kind]).build
+    return inputs, action
+
+
+def _set_threads(threads: int | None) -> None:
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
-    module, make_actor = builder(config)
-    ckpt.load_weights(folder, module)
-    return Policy(kind, make_actor(), inputs, action, config, folder)

@@ -27,31 +27,7 @@ from torch import nn
 
 from sherlearn.errors import CheckpointError, ConfigError
 from sherlearn.policies import checkpoint as ckpt
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """What every supervised learner shares (CLI flags of ``sherlearn train``)."""
-
-    steps: int = 5000
-    batch_size: int = 256  # per process
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    grad_clip_norm: float = 10.0
-    warmup_steps: int = 100
-    cosine: bool = True  # cosine decay to 10% of lr after warm-up
-    seed: int = 0
-    save_every: int = 0  # 0: only at the end
-    log_every: int = 25
-
-    def __post_init__(self) -> None:
-        for name in ("steps", "batch_size"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not self.lr > 0:
-            raise ConfigError(f"lr must be > 0, got {self.lr}")
-        if self.save_every < 0 or self.warmup_steps < 0:
-            raise ConfigError("save_every and warmup_steps must be >= 0")
+from sherlearn.train.config import TrainConfig
 
 
 class Learner(Protocol):
@@ -116,25 +92,14 @@ def fit(learner: Learner, cfg: TrainConfig, output: str | Path, resume: bool = F
             raise ConfigError(f"{output} is already at step {start}; pass --steps > {start} to "
                               f"train further")
     model, opt = acc.prepare(module, opt)
-    rank, world = acc.process_index, acc.num_processes
-    config = {**learner.checkpoint_config(), "train": {**asdict(cfg), "num_processes": world},
-              **(extra_config or {})}
+    config = {**learner.checkpoint_config(),
+              "train": {**asdict(cfg), "num_processes": acc.num_processes}, **(extra_config or {})}
     bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="train",
                disable=not (progress and acc.is_main_process), dynamic_ncols=True)
     t0, ema = time.perf_counter(), None
     model.train()
     for step in bar:
-        rng = np.random.default_rng([cfg.seed, rank, step])
-        torch.manual_seed(cfg.seed * 1_000_003 + step * 97 + rank)
-        batch = {k: v.to(acc.device) for k, v in learner.sample(rng, cfg.batch_size).items()}
-        loss, info = model(batch)  # through the DDP wrapper, so gradients are averaged
-        opt.zero_grad(set_to_none=True)
-        acc.backward(loss)
-        if cfg.grad_clip_norm > 0:
-            acc.clip_grad_norm_(model.parameters(), cfg.grad_clip_norm)
-        opt.step()
-        sched.step()
-        value = float(loss.detach())
+        value, info = _step(learner, model, acc, opt, sched, cfg, step)
         losses.append(value)
         ema = value if ema is None else 0.95 * ema + 0.05 * value
         if step % cfg.log_every == 0 or step == cfg.steps - 1:
@@ -143,19 +108,47 @@ def fit(learner: Learner, cfg: TrainConfig, output: str | Path, resume: bool = F
             _save(acc, output, config, module, opt, sched, step + 1, losses)
     bar.close()
     wall = time.perf_counter() - t0
-    done = cfg.steps - start
     _save(acc, output, config, module, opt, sched, cfg.steps, losses)
     acc.wait_for_everyone()
+    result = _result(cfg, start, losses, wall, acc.num_processes)
+    if acc.is_main_process:
+        _write_log(output, result)
+    return result
+
+
+def _step(learner: Learner, model: Any, acc: Any, opt: Any, sched: Any, cfg: TrainConfig,
+          step: int) -> tuple[float, dict[str, float]]:
+    """One optimizer step on this process's batch (seeded by seed, rank and step)."""
+    rank = acc.process_index
+    rng = np.random.default_rng([cfg.seed, rank, step])
+    torch.manual_seed(cfg.seed * 1_000_003 + step * 97 + rank)
+    batch = {k: v.to(acc.device) for k, v in learner.sample(rng, cfg.batch_size).items()}
+    loss, info = model(batch)  # through the DDP wrapper, so gradients are averaged
+    opt.zero_grad(set_to_none=True)
+    acc.backward(loss)
+    if cfg.grad_clip_norm > 0:
+        acc.clip_grad_norm_(model.parameters(), cfg.grad_clip_norm)
+    opt.step()
+    sched.step()
+    return float(loss.detach()), info
+
+
+def _result(cfg: TrainConfig, start: int, losses: list[float], wall: float, world: int
+            ) -> TrainResult:
+    done = cfg.steps - start
     result = TrainResult(cfg.steps, losses[0] if losses else math.nan,
                          float(np.mean(losses[-20:])) if losses else math.nan, wall,
                          done * cfg.batch_size * world / max(wall, 1e-9), world)
     result.losses = losses
-    if acc.is_main_process:
-        (output / "train_log.json").write_text(json.dumps({
-            **{k: v for k, v in asdict(result).items() if k != "losses"},
-            "loss_first_20": float(np.mean(losses[:20])), "loss_last_20": result.last_loss,
-            "loss_every_25": losses[::25]}, indent=1))
     return result
+
+
+def _write_log(output: Path, result: TrainResult) -> None:
+    losses = result.losses
+    (output / "train_log.json").write_text(json.dumps({
+        **{k: v for k, v in asdict(result).items() if k != "losses"},
+        "loss_first_20": float(np.mean(losses[:20])), "loss_last_20": result.last_loss,
+        "loss_every_25": losses[::25]}, indent=1))
 
 
 def _save(acc: Any, output: Path, config: dict[str, Any], module: nn.Module,

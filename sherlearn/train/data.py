@@ -12,7 +12,6 @@ The normalisation statistics are lerobot's own (``meta.stats``), never recompute
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,26 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
-
-DEFAULT_INPUTS: tuple[str, ...] = ("observation.state", "observation.sclera_force")
-ACTION_KEY = "action"
-
-
-@dataclass(frozen=True)
-class FeatureSpec:
-    """Name, shape and element names of one vector feature (what a checkpoint carries)."""
-
-    key: str
-    shape: tuple[int, ...]
-    names: tuple[str, ...] | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        return {"shape": list(self.shape), "names": None if self.names is None else list(self.names)}
-
-    @classmethod
-    def from_json(cls, key: str, d: dict[str, Any]) -> FeatureSpec:
-        names = d.get("names")
-        return cls(key, tuple(int(s) for s in d["shape"]), None if names is None else tuple(names))
+from sherlearn.policies.specs import ACTION_KEY, DEFAULT_INPUTS, FeatureSpec
 
 
 @dataclass
@@ -94,23 +74,9 @@ def open_dataset(root: str | Path, repo_id: str | None = None) -> Any:
     if not info.is_file():
         raise DatasetError(f"{root} is not a LeRobot dataset (no meta/info.json); record one with "
                            f"`sherlearn record --episodes N --root {root}`")
-    try:  # the recorder's loader checks the dataset's integrity first
-        from sherlearn.record import load_dataset
-    except ImportError:
-        pass
-    else:
-        return load_dataset(root, repo_id)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from sherlearn.record import load_dataset  # it checks the dataset's integrity first
 
-    try:
-        return LeRobotDataset(repo_id or _repo_id_of(root), root=root)
-    except Exception as err:  # lerobot raises many kinds; say which dataset and why
-        raise DatasetError(f"cannot load the LeRobot dataset at {root}: {err}") from err
-
-
-def _repo_id_of(root: Path) -> str:
-    return f"local/{root.resolve().name}"
+    return load_dataset(root, repo_id)
 
 
 def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTION_KEY)) -> Columns:

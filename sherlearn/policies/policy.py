@@ -1,0 +1,119 @@
+"""A loaded policy (:class:`Policy`: observation dict in, nominal twist out) and the check
+of a checkpoint's features against the environment's (:func:`check_features`).
+
+The feature check: the checkpoint names the input features it was trained on (keys, shapes,
+element names). They must match the environment's (by default sherlearn's data contract,
+:mod:`sherlearn.features`); a mismatch is refused with a :class:`CheckpointError` naming it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sherlearn.errors import CheckpointError
+from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
+
+ExpectFeatures = Mapping[str, Any]  # key -> shape tuple, FeatureSpec, or gym Box; or a gym Dict
+
+
+class Policy:
+    """A loaded policy: ``policy(observation) -> (12,) float32`` nominal twist; ``reset()``.
+
+    Attributes:
+        kind: ``"bc"``, ``"act"``, ``"diffusion"``, ``"sac"``, ``"ppo"``, or
+            ``"lerobot:<type>"`` for a folder lerobot's trainer wrote.
+        inputs: the observation features it reads (key -> :class:`FeatureSpec`).
+        config: the checkpoint's ``config.json``.
+        path: the checkpoint folder.
+    """
+
+    def __init__(self, kind: str, actor: Any, inputs: dict[str, FeatureSpec],
+                 action: FeatureSpec, config: dict[str, Any], path: Path) -> None:
+        self.kind = kind
+        self._actor = actor
+        self.inputs = inputs
+        self.action = action
+        self.config = config
+        self.path = path
+
+    def reset(self) -> None:
+        """Call at the start of every episode (clears action queues and histories)."""
+        self._actor.reset()
+
+    def __call__(self, observation: Mapping[str, NDArray[np.floating]]) -> NDArray[np.float32]:
+        obs = {}
+        for key, spec in self.inputs.items():
+            if key not in observation:
+                raise CheckpointError(f"policy {self.path} needs observation key {key!r}; the "
+                                      f"observation has {sorted(observation)}")
+            val = np.asarray(observation[key], dtype=np.float32)
+            if val.shape != spec.shape:
+                raise CheckpointError(f"policy {self.path}: observation {key!r} has shape "
+                                      f"{val.shape}, the checkpoint expects {spec.shape}")
+            obs[key] = val
+        out = np.asarray(self._actor(obs), dtype=np.float32).reshape(-1)
+        if out.shape != self.action.shape:
+            raise CheckpointError(f"policy {self.path} produced shape {out.shape}, expected "
+                                  f"{self.action.shape}")
+        return out
+
+    def __repr__(self) -> str:
+        return f"Policy(kind={self.kind!r}, path={str(self.path)!r}, inputs={list(self.inputs)})"
+
+
+def contract_features() -> dict[str, FeatureSpec]:
+    """sherlearn's data contract (the environment's observation and the action) as specs."""
+    from sherlearn.features import FEATURES
+
+    return {f.key: FeatureSpec(f.key, (f.dim,), f.names) for f in FEATURES}
+
+
+def _as_spec(key: str, val: Any) -> FeatureSpec:
+    if isinstance(val, FeatureSpec):
+        return val
+    shape = getattr(val, "shape", val)  # a gym Box, or a shape tuple
+    if isinstance(val, Mapping):  # {"shape": ..., "names": ...}
+        return FeatureSpec.from_json(key, {"names": None, **val})
+    return FeatureSpec(key, tuple(int(s) for s in shape))
+
+
+def _expected(expect: ExpectFeatures | Any | None) -> dict[str, FeatureSpec]:
+    if expect is None:
+        return contract_features()
+    spaces = getattr(expect, "spaces", None)  # gym.spaces.Dict
+    items = spaces.items() if spaces is not None else expect.items()
+    return {k: _as_spec(k, v) for k, v in items}
+
+
+def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: FeatureSpec,
+                   expect: ExpectFeatures | Any | None = None) -> None:
+    """Refuse a checkpoint whose features do not match; the message names each mismatch."""
+    want = _expected(expect)
+    problems = []
+    for key, spec in {**inputs, ACTION_KEY: action}.items():
+        if key == ACTION_KEY and key not in want:
+            want_spec: FeatureSpec | None = contract_features()[ACTION_KEY]
+        else:
+            want_spec = want.get(key)
+        if want_spec is None:
+            problems.append(f"{key!r} is not in the environment's features "
+                            f"({sorted(want)})")
+            continue
+        if spec.shape != want_spec.shape:
+            problems.append(f"{key!r} has shape {spec.shape} in the checkpoint but "
+                            f"{want_spec.shape} in the environment")
+        elif spec.names is not None and want_spec.names is not None and \
+                tuple(spec.names) != tuple(want_spec.names):
+            diff = [f"{a}!={b}" for a, b in zip(spec.names, want_spec.names, strict=True)
+                    if a != b]
+            problems.append(f"{key!r} element names differ: checkpoint vs environment "
+                            f"{', '.join(diff[:4])}")
+    if problems:
+        raise CheckpointError(f"checkpoint {path} does not match the environment's features: "
+                              + "; ".join(problems) + " (retrain on data recorded with this "
+                              "sherlearn, or evaluate in the environment it was trained for)")
