@@ -8,6 +8,9 @@ function-level import is still a dependency, it only runs later). An import unde
 not even name a higher one's types) but not for cycles (it never runs, so it cannot close one).
 ``from A import b`` depends on the module ``A.b`` when there is one, else on ``A``; an import
 of a package module that does not exist fails too (a function-level import runs only later).
+A string that names a package module (``"sherlearn.teleop.operators"``, ``"a.b:factory"``: a
+plug-in table, an entry point, ``importlib.import_module``) is an import by name: it counts like
+a TYPE_CHECKING one (layers and rules, not cycles).
 
 The layer order (lower never imports higher; one layer may import itself, without cycles):
 
@@ -93,6 +96,11 @@ class Import:
     line: int
     internal: bool
     typing_only: bool  # under ``if TYPE_CHECKING:``
+    by_name: bool = False  # a string naming the module ("a.b" or "a.b:attr"): imported later
+
+    def how(self) -> str:
+        return (" [under TYPE_CHECKING]" if self.typing_only
+                else " [by name, a string]" if self.by_name else "")
 
     def where(self) -> str:
         return f"{path_of(self.src)}:{self.line}"
@@ -159,8 +167,25 @@ def _parse(module: str) -> ast.Module:
     return ast.parse(MODULES[module].read_text(encoding="utf-8"), filename=str(MODULES[module]))
 
 
-IMPORTS: list[Import] = list(dict.fromkeys(  # one per (module, target, line), in order
-    imp for m in MODULES for imp in _imports_in(m, _parse(m), False) if imp.dst != imp.src))
+def _named_in(module: str, tree: ast.Module) -> Iterator[Import]:
+    """Strings, docstrings aside, that name another package module: ``"a.b"`` or ``"a.b:f"``
+    (plug-in tables, entry points, ``importlib.import_module``); the bare package name is not
+    one (``resources.files("sherlearn")``)."""
+    docs = {id(n.body[0].value) for n in ast.walk(tree)
+            if isinstance(n, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and n.body and isinstance(n.body[0], ast.Expr)
+            and isinstance(n.body[0].value, ast.Constant)}
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Constant) and isinstance(n.value, str) and id(n) not in docs:
+            name = n.value.partition(":")[0]
+            if name in MODULES and name not in ("sherlearn", module):
+                yield Import(module, name, n.lineno, True, False, by_name=True)
+
+
+IMPORTS: list[Import] = sorted(set(  # one per (module, target, line, kind), by module and line
+    imp for m in MODULES
+    for imp in [*_imports_in(m, _parse(m), False), *_named_in(m, _parse(m))]
+    if imp.dst != imp.src), key=lambda i: (i.src, i.line, i.dst, i.typing_only, i.by_name))
 
 
 def _matches(module: str, pattern: str) -> bool:
@@ -195,6 +220,11 @@ def test_the_checks_see_what_they_are_for() -> None:
            for i in _imports_in("sherlearn.safety.layer", ast.parse(src), False)]
     assert got == [("typing", 1, False, False), ("sherlearn.env", 3, True, True),
                    ("numpy", 5, False, False), ("sherlearn.robot.sim.pair", 7, True, False)]
+    named = _named_in("sherlearn.record.session", ast.parse(
+        '"""Not sherlearn.env."""\nX = ("sherlearn.teleop.operators", "sherlearn.env.factory:f", '
+        '"sherlearn")\n'))
+    assert [(i.dst, i.by_name) for i in named] == [("sherlearn.teleop.operators", True),
+                                                   ("sherlearn.env.factory", True)]
     assert _cycles({"a": {"b": 1}, "b": {"c": 2, "d": 3}, "c": {"a": 4}, "d": {}}) == [
         ["a", "b", "c", "a"]]
     assert [layer_of(m) for m in ("sherlearn", "sherlearn.robot.sim.pair", "sherlearn.evaluate_x",
@@ -269,7 +299,8 @@ def test_every_import_names_a_module() -> None:
 def test_no_import_cycles() -> None:
     edges: dict[str, dict[str, int]] = defaultdict(dict)
     for imp in IMPORTS:
-        if imp.internal and not imp.typing_only and (imp.src, imp.dst) not in ALLOWED:
+        if (imp.internal and not imp.typing_only and not imp.by_name
+                and (imp.src, imp.dst) not in ALLOWED):
             if imp.dst not in MODULES:
                 continue  # test_every_import_names_a_module reports it
             edges[imp.src].setdefault(imp.dst, imp.line)
@@ -289,8 +320,7 @@ def test_imports_follow_the_layer_order() -> None:
         lo, hi = layer_of(imp.src), layer_of(imp.dst)
         if lo is not None and hi is not None and hi > lo:
             bad.append(f"{imp.where()}: {imp.src} (layer {_name(lo)}) imports {imp.dst} "
-                       f"(layer {_name(hi)})" + (" [under TYPE_CHECKING]" if imp.typing_only
-                                                 else ""))
+                       f"(layer {_name(hi)}){imp.how()}")
     assert not bad, (f"{len(bad)} import(s) against the layer order (lower never imports "
                      "higher):\n  " + "\n  ".join(bad))
 
@@ -299,7 +329,7 @@ def test_imports_follow_the_layer_order() -> None:
                                                                   for r in RULES])
 def test_robot_layer_rules(importers: tuple[str, ...], forbidden: tuple[str, ...],
                            why: str) -> None:
-    bad = [f"{imp.where()}: {imp.src} imports {imp.dst}" for imp in IMPORTS
+    bad = [f"{imp.where()}: {imp.src} imports {imp.dst}{imp.how()}" for imp in IMPORTS
            if any(_matches(imp.src, p) for p in importers)
            and any(_matches(imp.dst, f) for f in forbidden)]
     assert not bad, f"{why}; broken by:\n  " + "\n  ".join(bad)
