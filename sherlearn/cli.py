@@ -28,7 +28,7 @@ With no subcommand it runs the demo: the scripted surgeon on the simulated pair.
 Typical workflow:
   sherlearn record --episodes 50 --root data/demos     # record demonstrations
   sherlearn train --dataset data/demos --policy bc --output runs/bc
-  sherlearn eval --policy runs/bc --episodes 50 --output runs/bc-eval
+  sherlearn eval --agent runs/bc --episodes 50 --output runs/bc-eval
   sherlearn report runs/bc-eval --output runs/report
 """
 
@@ -62,13 +62,7 @@ def build_parser() -> Parser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         modname = "import_" if name == "import" else name
-        try:
-            mod = importlib.import_module(f"sherlearn.commands.{modname}")
-        except ModuleNotFoundError as err:
-            if err.name == f"sherlearn.commands.{modname}":
-                continue  # that subcommand is not part of this build
-            raise
-        mod.register(sub)
+        importlib.import_module(f"sherlearn.commands.{modname}").register(sub)
     parser.commands = dict(sub.choices)
     return parser
 

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 
-from sherlearn import evaluate
 from sherlearn.cli import main
 
 
@@ -35,30 +34,24 @@ def test_small_study_writes_per_condition_metrics_and_the_report(tmp_path: Path)
     assert {k: v["n"] for k, v in data["conditions"].items()} == {"day=1": 2, "day=2": 2}
 
 
-def test_operator_lookup_is_pluggable_and_falls_back(tmp_path: Path,
-                                                     monkeypatch: pytest.MonkeyPatch,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_study_builds_one_operator_agent_per_condition(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each condition is the agent operator:MODE:POSTURE:SEED of sherlearn.agents (the surgeon
+    from --seed; no fallback), and a condition may be given in that spelling."""
+    import sherlearn.teleop.operators as operators
+
     made = []
+    real = operators.make_operator
 
-    def lookup(mode: str, posture: str, seed: int) -> object:
-        from sherlearn.teleop.scripted import ScriptedSurgeon
-
+    def spy(mode: str, posture: str, seed: int, **kw: object) -> object:
         made.append((mode, posture, seed))
-        op = ScriptedSurgeon()
-        op.reset = lambda seed=None: None  # type: ignore[method-assign]
-        return op
+        return real(mode, posture, seed=seed, **kw)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(evaluate, "OPERATOR_LOOKUPS", [lookup])
+    monkeypatch.setattr(operators, "make_operator", spy)
     rc = main(["study", "--output", str(tmp_path / "a"), "--days", "1", "--trials-per-day", "1",
-               "--conditions", "sitting_BMAC", "--time-limit-s", "0.2", "--workers", "1"])
-    assert rc == 0 and made == [("bmac", "sitting", 0)]
-
-    monkeypatch.setattr(evaluate, "OPERATOR_LOOKUPS", [])
-    monkeypatch.setattr(evaluate, "operator_lookup", lambda: None)
-    capsys.readouterr()
-    rc = main(["study", "--output", str(tmp_path / "b"), "--days", "1", "--trials-per-day", "1",
-               "--conditions", "sitting_BMAC", "--time-limit-s", "0.2", "--workers", "1"])
-    assert rc == 0
-    assert "no operator models in this build" in capsys.readouterr().err
-    doc = json.loads((tmp_path / "b" / "sitting_BMAC" / "metrics.json").read_text())
-    assert doc["operator"] == "scripted"
+               "--conditions", "operator:bmac:sitting", "--time-limit-s", "0.2", "--workers",
+               "1", "--seed", "4"])
+    assert rc == 0 and made == [("bmac", "sitting", 4)]
+    doc = json.loads((tmp_path / "a" / "sitting_BMAC" / "metrics.json").read_text())
+    assert doc["operator"] == "sherlearn.teleop.operators"
+    assert doc["condition"] == {"mode": "BMAC", "posture": "sitting"}

@@ -66,13 +66,14 @@ RECORD_FALLBACK = textwrap.dedent("""
     from sherlearn.errors import SherlearnError
     from sherlearn.record.session import RecordConfig, record_session
     from sherlearn.env.factory import make_env
+    from sherlearn.teleop.scripted import ScriptedSurgeon
     root, episodes, seconds, uri = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
     try:
         env = make_env(robot="ros", time_limit_s=seconds, master_uri=uri)
         try:
             cfg = RecordConfig(root=root, episodes=episodes, episode_time_s=seconds, log=False,
                                keyboard=False, progress=False)
-            res = record_session(cfg, env=env)
+            res = record_session(cfg, ScriptedSurgeon(), env=env)
         finally:
             env.close()
         print(f"{len(res.saved)} episode(s) saved", flush=True)
@@ -89,10 +90,9 @@ EVAL_FALLBACK = textwrap.dedent("""
     out, episodes, seconds, uri = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
     env = make_env(robot="ros", safety="barrier", time_limit_s=seconds, master_uri=uri)
     try:
-        evaluate._ENVS[("barrier", seconds, False)] = env
-        jobs = evaluate.make_jobs(evaluate.resolve_policy("scripted"), episodes,
+        jobs = evaluate.make_jobs(evaluate.resolve_agent("scripted"), episodes,
                                   time_limit_s=seconds)
-        res = evaluate.run_jobs(jobs, workers=1, progress=False)
+        res = evaluate.run_jobs(jobs, progress=False, env=env)
         doc = evaluate.metrics_document(res, {"robot": "ros"})
     finally:
         env.close()
@@ -348,13 +348,16 @@ def test_reconnects_when_the_robot_node_comes_back(world: World) -> None:
 
 def test_record_command_rate_summary_format() -> None:
     """The summary line the backend prints on close (parsed by the tests above)."""
+    from sherlearn.params import CONTROL_DT_S
     from sherlearn.robot.ros.backend import RosPair
+    from sherlearn.robot.ros.stats import CommandTimes
 
     pair = RosPair.__new__(RosPair)
-    pair.control_dt_s = 0.01
-    pair._pub_times = [0.01 * k for k in range(101)]  # type: ignore[assignment]
-    pair._latency = [0.001] * 101  # type: ignore[assignment]
-    pair.commands_sent, pair.late_ticks = 101, 0
+    pair.control_dt_s = CONTROL_DT_S
+    pair.times = CommandTimes(CONTROL_DT_S)
+    for k in range(101):
+        pair.times.sent(CONTROL_DT_S * k, CONTROL_DT_S * k - 0.001)
+    assert pair.commands_sent == 101 and pair.late_ticks == 0
     assert re.match(r"101 commands at 100.00 Hz", pair.summary())
 
 

@@ -140,3 +140,32 @@ def check_input(path: Path, what: str, *, folder: bool | None = None) -> None:
         raise ConfigError(f"{what} {path} is a file; give a folder")
     if folder is False and path.is_dir():
         raise ConfigError(f"{what} {path} is a folder; give a file")
+
+
+# ------------------------------------------------------------------- shared flags of who drives
+def add_safety_argument(parser: argparse.ArgumentParser, default: str = "barrier",
+                        what: str = "") -> None:
+    """``--safety``, its choices from :class:`sherlearn.safety.SafetyMode`."""
+    from sherlearn.safety import SafetyMode
+
+    parser.add_argument("--safety", default=default, choices=SafetyMode.names(),
+                        help=f"safety-layer mode (default {default}{what})")
+
+
+def add_agent_argument(parser: argparse.ArgumentParser | argparse._MutuallyExclusiveGroup,
+                       default: str | None = None) -> None:
+    """``--agent SPEC``: who drives, one spelling for record, eval, teleop and study; the
+    spellings in its help come from the registry (sherlearn.agents). The flag's value stays
+    None when it is not given (``default`` is what the command then uses, for the help)."""
+    from sherlearn.agents import agent_choices
+
+    tail = f" (default {default})" if default else ""
+    parser.add_argument("--agent", default=None, metavar="SPEC",
+                        help=f"who drives: {agent_choices()}{tail}")
+
+
+def deprecated(command: str, old: str, new: str) -> None:
+    """One line on stderr: ``old`` is an older spelling of ``new``."""
+    import sys
+
+    print(f"sherlearn {command}: {old} is deprecated; use {new}", file=sys.stderr)

@@ -1,25 +1,34 @@
-"""``sherlearn eval``: roll a policy out in MuJoCo, safety layer in the loop; write metrics."""
+"""``sherlearn eval``: roll an agent out in MuJoCo, safety layer in the loop; write metrics."""
 
 from __future__ import annotations
 
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
-from sherlearn.commands._args import check_output_folder, positive_float, positive_int, seed
+from sherlearn.commands._args import (
+    add_agent_argument,
+    add_safety_argument,
+    check_output_folder,
+    deprecated,
+    positive_float,
+    positive_int,
+    seed,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "eval", help="evaluate a policy in the simulated pair and write metrics.json",
-        description="Roll a policy out in the MuJoCo vessel-following trial, with the safety "
-        "layer in the loop, in parallel over CPU cores; episode k gets seed SEED+k. Writes "
-        "OUTPUT/metrics.json (the paper's metrics per arm), per-episode force traces and "
+        description="Roll an agent (a policy) out in the MuJoCo vessel-following trial, with "
+        "the safety layer in the loop, in parallel over CPU cores; episode k gets seed SEED+k. "
+        "Writes OUTPUT/metrics.json (the paper's metrics per arm), per-episode force traces and "
         "figures; optionally the rollouts as a LeRobot dataset and microscope videos.",
     )
-    p.add_argument("--policy", required=True, metavar="SPEC",
-                   help="scripted, random, package.module:factory, a checkpoint folder, or a "
-                   "simulated surgeon operator:bmat|bmac:sitting|standing")
+    who = p.add_mutually_exclusive_group(required=True)
+    add_agent_argument(who)
+    who.add_argument("--policy", metavar="SPEC", help="the older spelling of --agent")
     from sherlearn.env.factory import add_robot_arguments
 
     add_robot_arguments(p)
@@ -27,8 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--output", type=Path, required=True, help="folder for metrics.json")
     p.add_argument("--force", action="store_true",
                    help="overwrite what --output already holds (metrics, traces, figures)")
-    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
-                   help="safety-layer mode (default barrier)")
+    add_safety_argument(p)
     p.add_argument("--record", type=Path, default=None, metavar="DIR",
                    help="also write the rollouts as a LeRobot dataset in DIR (a new folder)")
     p.add_argument("--render", action="store_true",
@@ -42,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
+def _check(args: argparse.Namespace) -> None:
+    """Refuse outputs and flags that cannot work, before anything runs or is written."""
     from sherlearn.errors import ConfigError
 
     check_output_folder(args.output, "--output", force=args.force)
@@ -52,41 +61,75 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--record and --output must be different folders")
     if args.robot == "ros" and args.render:
         raise ConfigError("--render needs the simulated pair; drop it with --robot ros")
+
+
+def _run_jobs(args: argparse.Namespace, jobs: list[Any]) -> list[Any]:
+    from sherlearn import evaluate as ev
+
+    if args.robot != "ros":
+        return ev.run_jobs(jobs, args.workers)
+    from sherlearn.env.factory import make_env
+
+    env = make_env(robot="ros", safety=args.safety, time_limit_s=args.time_limit_s,
+                   master_uri=args.master_uri)
+    try:
+        return ev.run_jobs(jobs, env=env)  # one real pair, one rospy node per process
+    finally:
+        env.close()
+
+
+def _figures(output: Path, results: list[Any]) -> list[Path]:
+    """OUTPUT/figures/force_trace_XXXX.png per episode."""
+    from sherlearn.report.figures import force_trace_figure
+
+    figdir = output / "figures"
+    figdir.mkdir(exist_ok=True)
+    paths = []
+    for r in results:
+        p = figdir / f"force_trace_{r.index:04d}.png"
+        force_trace_figure(r.trace, p, title=f"episode {r.index} (seed {r.seed})")
+        paths.append(p)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")
     from sherlearn import evaluate as ev
-    from sherlearn.safety.layer import SafetyMode
 
-    SafetyMode.parse(args.safety)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers must be >= 1")
-    policy = ev.resolve_policy(args.policy)
-    condition = {"policy": args.policy, "safety": args.safety}
-    jobs = ev.make_jobs(policy, args.episodes, seed=args.seed, safety=args.safety,
+    spec = args.agent if args.agent is not None else args.policy
+    agent = ev.resolve_agent(spec)
+    if args.policy is not None:
+        deprecated("eval", "--policy", f"--agent {spec}")
+    condition = {"policy": spec, "safety": args.safety}
+    jobs = ev.make_jobs(agent, args.episodes, seed=args.seed, safety=args.safety,
                         time_limit_s=args.time_limit_s, keep_frames=args.record is not None,
                         video_dir=args.output / "videos" if args.render else None,
                         condition=condition)
-    if args.robot == "ros":
-        if args.render:
-            raise ConfigError("--render needs the simulated pair; drop it with --robot ros")
-        with ev.robot_env("ros", args.safety, args.time_limit_s, master_uri=args.master_uri):
-            results = ev.run_jobs(jobs, 1)  # one real pair, one rospy node per process
-    else:
-        results = ev.run_jobs(jobs, args.workers)
+    results = _run_jobs(args, jobs)
     summary = ev.write_eval_output(args.output, results, condition,
-                                   extra={"seed": args.seed, "time_limit_s": args.time_limit_s},
-                                   figures=not args.no_figures)
+                                   extra={"seed": args.seed, "time_limit_s": args.time_limit_s})
+    if not args.no_figures:
+        summary.figures = _figures(args.output, results)
     if args.record is not None:
         ev.record_results(args.record, results)
-    m = summary.metrics
+    _print_summary(summary.metrics)
+    print(f"metrics in {args.output / 'metrics.json'}"
+          + (f"; dataset in {args.record}" if args.record else ""))
+    return 0
+
+
+def _print_summary(m: dict[str, Any]) -> None:
+    from sherlearn.params import SCLERA_LIMIT_N
+
+    limit = f"{SCLERA_LIMIT_N * 1e3:g}"
     lo, hi = m["success_rate_ci95"]
     r, left = m["arms"]["right"], m["arms"]["left"]
+    over = f"pct_time_sclera_over_{limit}mN"
     print(f"{m['successes']}/{m['episodes']} successful (95% CI {lo:.2f}-{hi:.2f}); "
           f"completion {m['completion_time_s']['mean']:.2f} s; "
           f"max sclera force right {r['sclera_force_max_mN']['max']:.1f} mN, "
           f"left {left['sclera_force_max_mN']['max']:.1f} mN; "
-          f"time over 120 mN right {r['pct_time_sclera_over_120mN']['mean']:.2f}%, "
-          f"left {left['pct_time_sclera_over_120mN']['mean']:.2f}%")
-    print(f"metrics in {args.output / 'metrics.json'}"
-          + (f"; dataset in {args.record}" if args.record else ""))
-    return 0
+          f"time over {limit} mN right {r[over]['mean']:.2f}%, "
+          f"left {left[over]['mean']:.2f}%")

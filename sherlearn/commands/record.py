@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from sherlearn.commands._args import (
+    add_agent_argument,
+    add_safety_argument,
     check_input,
     check_new_file,
     check_output_folder,
     check_writable,
+    deprecated,
     nonnegative_float,
     positive_float,
     positive_int,
     seed,
 )
+from sherlearn.params import CONTROL_RATE_HZ
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -34,19 +40,26 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--root", type=Path, required=True, help="dataset folder")
     p.add_argument("--repo-id", default="sherlearn/demos",
                    help="dataset repo id (a label offline; default sherlearn/demos)")
-    p.add_argument("--fps", type=positive_int, default=100,
-                   help="dataset fps; must divide the 100 Hz control rate (default 100)")
+    p.add_argument("--fps", type=positive_int, default=CONTROL_RATE_HZ,
+                   help=f"dataset fps; must divide the {CONTROL_RATE_HZ} Hz control rate "
+                   f"(default {CONTROL_RATE_HZ})")
     p.add_argument("--seed", type=seed, default=0,
                    help="seed of episode 0; episode i uses seed+i (default 0)")
-    p.add_argument("--safety", default="barrier", choices=["barrier", "paper", "off"],
-                   help="safety-layer mode (default barrier)")
-    p.add_argument("--mode", default="bmat", choices=["bmat", "bmac"],
-                   help="bimanual teleoperation or cooperative (default bmat)")
-    p.add_argument("--posture", default="sitting", choices=["sitting", "standing"],
-                   help="operator posture (default sitting)")
-    p.add_argument("--operator", default="scripted",
-                   help="scripted (default), simulated (the simulated surgeon of --mode and "
-                   "--posture), another registered name, or package.module:factory")
+    add_safety_argument(p)
+    from sherlearn.teleop.operators import MODES, POSTURES
+
+    p.add_argument("--mode", default=MODES[0], choices=MODES,
+                   help=f"bimanual teleoperation or cooperative, recorded with each episode "
+                   f"(default {MODES[0]}; an operator agent sets its own)")
+    p.add_argument("--posture", default=POSTURES[0], choices=POSTURES,
+                   help=f"operator posture, recorded with each episode (default {POSTURES[0]}; "
+                   "an operator agent sets its own)")
+    who = p.add_mutually_exclusive_group()
+    add_agent_argument(who, default="scripted")
+    who.add_argument("--operator", default=None, metavar="NAME",
+                     help="the older spelling of --agent: scripted, simulated (the simulated "
+                     "surgeon of --mode and --posture, seeded by --seed), another registered "
+                     "name, or package.module:factory")
     p.add_argument("--resume", action="store_true",
                    help="append to the dataset at --root (fps, features, robot type must match)")
     p.add_argument("--episode-time-s", type=positive_float, default=60.0,
@@ -72,49 +85,96 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _check(args: argparse.Namespace) -> None:
     """Refuse what would fail once the dataset is created, before anything is written."""
-    from sherlearn.errors import ConfigError
-    from sherlearn.record.operators import operator_names
-
     if args.resume:
         check_input(args.root, "--resume: the dataset folder --root", folder=True)
     else:
         check_output_folder(args.root, "--root", hint="--resume to append to it")
     if args.log is not None and not args.no_log:
         check_new_file(args.log, "--log")
-    if ":" not in args.operator and args.operator not in operator_names():
+
+
+@dataclass(frozen=True)
+class Who:
+    """Who drives: the agent's config, the label recorded with each episode (``operator``),
+    the condition's mode and posture, and the deprecation line of an older spelling."""
+
+    agent: Any
+    label: str
+    mode: str
+    posture: str
+    note: tuple[str, str] | None = None
+
+
+def _who(args: argparse.Namespace) -> Who:
+    """``--agent SPEC``, or the older ``--operator NAME`` (``simulated``: the surgeon of
+    --mode and --posture, seeded by --seed), or the scripted surgeon."""
+    from sherlearn.agents import OperatorConfig, agent_choices, parse_agent
+    from sherlearn.errors import ConfigError
+
+    if args.agent is not None:
+        agent = parse_agent(args.agent)
+        if isinstance(agent, OperatorConfig):
+            return Who(agent, agent.spec(), agent.mode, agent.posture)
+        return Who(agent, args.agent, args.mode, args.posture)
+    if args.operator is None:
+        return Who(parse_agent("scripted"), "scripted", args.mode, args.posture)
+    if args.operator == "simulated":
+        agent = OperatorConfig(args.mode, args.posture, surgeon_seed=args.seed)
+        return Who(agent, "simulated", args.mode, args.posture,
+                   ("--operator simulated --mode/--posture", f"--agent {agent.spec()}"))
+    try:
+        agent = parse_agent(args.operator)
+    except ConfigError:
         raise ConfigError(f"unknown --operator {args.operator!r}; choose one of: "
-                          f"{', '.join(operator_names())} (or package.module:factory)")
+                          f"{agent_choices()}, or simulated") from None
+    return Who(agent, args.operator, args.mode, args.posture,
+               ("--operator", f"--agent {args.operator}"))
+
+
+def _robot_env(args: argparse.Namespace) -> Any:
+    """The real pair for --robot ros; None: record_session makes the simulated one."""
+    if args.robot != "ros":
+        return None
+    from sherlearn.env.factory import make_env
+    from sherlearn.errors import ConfigError
+
+    if args.video:
+        raise ConfigError("--video needs the simulated pair; drop --video with --robot ros")
+    return make_env(robot="ros", safety=args.safety, time_limit_s=args.episode_time_s,
+                    master_uri=args.master_uri)
 
 
 def run(args: argparse.Namespace) -> int:
+    from sherlearn.agents import make_agent
+    from sherlearn.params import CONTROL_DT_S
     from sherlearn.record.session import RecordConfig, record_session
 
     _check(args)
-
+    who = _who(args)
     cfg = RecordConfig(
         root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=args.fps,
-        seed=args.seed, safety=args.safety, mode=args.mode, posture=args.posture,
-        operator=args.operator, resume=args.resume, episode_time_s=args.episode_time_s,
+        seed=args.seed, safety=args.safety, mode=who.mode, posture=who.posture,
+        operator=who.label, resume=args.resume, episode_time_s=args.episode_time_s,
         reset_time_s=args.reset_time_s, video=args.video, video_size=tuple(args.video_size),
         log=not args.no_log, log_path=args.log, keyboard=False if args.no_keyboard else None,
         progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
     )
-    from sherlearn.params import SimParams
-
-    cfg.stride(1.0 / SimParams().control_dt_s)  # --fps must divide the control rate: refuse it
+    cfg.stride(CONTROL_RATE_HZ)  # --fps must divide the control rate: refuse it
     if cfg.log and cfg.log_path is None:
         check_writable(cfg.default_log_path(), "--log (default beside --root)")
-    env = None
-    if args.robot == "ros":
-        from sherlearn.env.factory import make_env
-        from sherlearn.errors import ConfigError
-
-        if args.video:
-            raise ConfigError("--video needs the simulated pair; drop --video with --robot ros")
-        env = make_env(robot="ros", safety=args.safety, time_limit_s=args.episode_time_s,
-                       master_uri=args.master_uri)
+    env = _robot_env(args)
     try:
-        res = record_session(cfg, env=env)
+        agent = make_agent(who.agent, seed=cfg.seed,
+                           control_dt_s=CONTROL_DT_S if env is None else env.control_dt_s,
+                           mode=who.mode, posture=who.posture)
+        if who.note is not None:
+            deprecated("record", *who.note)
+        import inspect  # TRANSITION: until record_session(cfg, agent, env) lands
+
+        if "agent" in inspect.signature(record_session).parameters:
+            res = record_session(cfg, agent, env=env)  # type: ignore[call-arg, arg-type, unused-ignore]
+        else:
+            res = record_session(cfg, env=env)
     finally:
         if env is not None:
             env.close()
