@@ -30,8 +30,8 @@ def test_import_sherlearn_registers_the_id(first: str) -> None:
         f"import {second}\n"
         "import gymnasium as gym\n"
         f"spec = gym.spec({ENV_ID!r})\n"
-        "assert spec.entry_point == 'sherlearn.env.vessel_env:VesselFollowingEnv', spec\n"
-        "assert 'sherlearn.env.vessel_env' not in sys.modules  # registered by its name only\n")
+        "assert spec.entry_point == 'sherlearn.env.factory:gym_entry', spec\n"
+        "assert 'sherlearn.env.factory' not in sys.modules  # registered by its name only\n")
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
@@ -42,7 +42,7 @@ def test_dot_free_keys_are_the_same_observation() -> None:
     env = DotFreeKeys(gym.make(ENV_ID, time_limit_s=0.2))
     obs, _ = env.reset(seed=0)
     inner = env.unwrapped._observation(env.unwrapped.loop.observation,
-                                       env.unwrapped.trial.target_world())
+                                       env.unwrapped.task.trial.target_world())
     assert set(obs) == {k.replace(".", "_") for k in inner}
     assert not any("." in k for k in obs) and set(obs) == set(env.observation_space.spaces)
     for key, val in inner.items():

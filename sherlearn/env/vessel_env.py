@@ -115,8 +115,8 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if arr.shape != (12,) or not np.issubdtype(arr.dtype, np.number):
             self.backend.stop()
             raise InvalidActionError(
-                f"action must be 12 numbers: right (vx, vy, vz, wx, wy, wz) then left, in m/s "
-                f"and rad/s; got shape {arr.shape} dtype {arr.dtype}")
+                f"action must have shape (12,) and be numeric: right (vx, vy, vz, wx, wy, wz) "
+                f"then left, in m/s and rad/s; got shape {arr.shape} dtype {arr.dtype}")
         try:  # non-finite values pass on: the safety layer stops that arm and reports it
             obs, report = self.loop.tick(arr.astype(float))
             events = self.task.update()
