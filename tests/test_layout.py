@@ -189,8 +189,8 @@ IMPORTS: list[Import] = sorted(set(  # one per (module, target, line, kind), by 
 
 
 def _matches(module: str, pattern: str) -> bool:
-    if "." not in pattern.rstrip("*"):
-        return module == pattern  # "sherlearn" is the package's __init__ alone
+    if pattern == "sherlearn":
+        return module == pattern  # the package's __init__ alone
     if pattern.endswith("*"):
         return module.startswith(pattern[:-1])
     return module == pattern or module.startswith(pattern + ".")
