@@ -41,8 +41,7 @@ def test_dot_free_keys_are_the_same_observation() -> None:
 
     env = DotFreeKeys(gym.make(ENV_ID, time_limit_s=0.2))
     obs, _ = env.reset(seed=0)
-    inner = env.unwrapped._observation(env.unwrapped.loop.observation,
-                                       env.unwrapped.task.trial.target_world())
+    inner = env.unwrapped._observation(env.unwrapped.loop.observation)
     assert set(obs) == {k.replace(".", "_") for k in inner}
     assert not any("." in k for k in obs) and set(obs) == set(env.observation_space.spaces)
     for key, val in inner.items():
