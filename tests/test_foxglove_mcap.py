@@ -47,7 +47,7 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """Two attempts of the scripted surgeon on the simulated pair (the first cut short and
     discarded), logged with the scene and a microscope image every STRIDE ticks; the
     simulator's truth at each logged observation kept beside."""
-    from sherlearn.record.operators import OperatorSpec, make_operator
+    from sherlearn.agents import make_agent, parse_agent
     from sherlearn.record.session import RecordConfig, make_env
     from sherlearn.robot.runner import iterate, make_frame
 
@@ -59,7 +59,7 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     except Exception as err:  # noqa: BLE001 - no EGL here
         pytest.skip(f"no offscreen rendering ({err})")
     dt = float(env.control_dt_s)
-    op = make_operator("scripted", OperatorSpec("bmat", "sitting", 0, dt))
+    op = make_agent(parse_agent("scripted"), seed=0, control_dt_s=dt)
     path = cfg.root.parent / "s.mcap"
     truth: list[dict[str, Any]] = []
     images: dict[tuple[int, int], np.ndarray] = {}
@@ -286,13 +286,14 @@ def test_record_logs_the_scene_and_images(tmp_path: Path) -> None:
     """`sherlearn record --video` itself logs the tool, base and eye frames and one image per
     dataset frame, at the robot's clock."""
     from sherlearn.record.session import Controls, RecordConfig, record_session
+    from sherlearn.teleop.scripted import ScriptedSurgeon
 
     log = tmp_path / "s.mcap"
     try:
         res = record_session(RecordConfig(root=tmp_path / "d", episodes=1, episode_time_s=0.1,
                                           fps=50, video=True, video_size=(32, 32),
                                           progress=False, log_path=log),
-                             controls=Controls(keyboard=False))
+                             ScriptedSurgeon(), controls=Controls(keyboard=False))
     except Exception as err:  # noqa: BLE001
         if "offscreen rendering failed" in str(err):
             pytest.skip("no EGL offscreen rendering on this machine")
