@@ -81,7 +81,7 @@ def test_metrics_recomputed_from_the_recorded_dataset(run: tuple[Path, Path]) ->
         assert m.completion_time_s == pytest.approx(mine["completion_time_s"], abs=1e-6)
         for arm in ("right", "left"):
             for name in ARM_METRICS:
-                got, want = getattr(m.arms[arm], name), mine["arms"][arm][name]
+                got, want = m.arms[arm].to_dict()[name], mine["arms"][arm][name]
                 if want is None:
                     assert math.isnan(got), (arm, name)
                 else:

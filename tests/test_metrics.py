@@ -7,9 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from sherlearn.errors import ConfigError
 from sherlearn.metrics import (
     ARM_METRICS,
+    Limits,
     aggregate,
+    arm_metric_names,
     arm_metrics,
     columns_from_trace,
     episode_metrics,
@@ -64,8 +67,8 @@ def test_arm_metrics_known_values() -> None:
     r = arm_metrics(cols, "right")
     assert r.sclera_force_mean_mN == pytest.approx(0.8 * 50 + 0.2 * 130)
     assert r.sclera_force_max_mN == pytest.approx(130.0)
-    assert r.pct_time_sclera_over_120mN == pytest.approx(20.0)
-    assert r.pct_time_sclera_over_100mN == pytest.approx(20.0)
+    assert r.pct_time_sclera_over_limit == pytest.approx(20.0)
+    assert r.pct_time_sclera_over_threshold == pytest.approx(20.0)
     assert r.afc_activations == 3  # x: 80 and 95; y: 82
     assert r.pct_time_afc_active == pytest.approx(15.0)
     assert r.fault_ticks == 2 and r.qp_failures == 1
@@ -75,7 +78,7 @@ def test_arm_metrics_known_values() -> None:
     assert r.pct_time_intervened == pytest.approx(17.0)  # 15 AFC + 2 faults
     left = arm_metrics(cols, "left")
     assert left.sclera_force_mean_mN == pytest.approx(10.0)
-    assert left.pct_time_sclera_over_120mN == 0.0
+    assert left.pct_time_sclera_over_limit == 0.0
     assert left.barrier_activations == 1 and left.pct_time_barrier_active == pytest.approx(10.0)
     assert left.handle_torque_mean_Nm == pytest.approx(0.002)
     assert left.afc_activations == 0
@@ -100,8 +103,8 @@ def test_norm_only_columns_and_time_from_timestamps() -> None:
     m = episode_metrics({"observation.sclera_force_norm": norm,
                          "timestamp": np.array([0.0, 0.005, 0.010, 0.015])})
     assert m.arms["right"].sclera_force_max_mN == pytest.approx(130.0)
-    assert m.arms["right"].pct_time_sclera_over_120mN == pytest.approx(25.0)
-    assert m.arms["right"].pct_time_sclera_over_100mN == pytest.approx(50.0)
+    assert m.arms["right"].pct_time_sclera_over_limit == pytest.approx(25.0)
+    assert m.arms["right"].pct_time_sclera_over_threshold == pytest.approx(50.0)
     assert math.isnan(m.arms["left"].sclera_force_mean_mN)
     assert m.completion_time_s == pytest.approx(0.020)
 
@@ -138,8 +141,8 @@ def test_trace_and_columns_give_the_same_metrics() -> None:
     from_cols = episode_metrics(cols, {"seed": 7, "success": True, "completion_time_s": 1.0})
     for name in ARM_METRICS:
         for arm in ("right", "left"):
-            a = getattr(from_trace.arms[arm], name)
-            b = getattr(from_cols.arms[arm], name)
+            a = from_trace.arms[arm].to_dict()[name]
+            b = from_cols.arms[arm].to_dict()[name]
             if arm == "left" and name.startswith("tip_force"):
                 continue  # the trace keeps the right tool's tip force only
             assert a == pytest.approx(b, rel=1e-5, nan_ok=True), (arm, name)
@@ -182,4 +185,53 @@ def test_all_nan_features_count_as_missing() -> None:
     for name in ("afc_activations", "pct_time_afc_active", "fault_ticks", "qp_failures",
                  "pct_time_intervened", "barrier_activations"):
         assert math.isnan(getattr(r, name)), name
-    assert math.isnan(left.sclera_force_mean_mN) and math.isnan(left.pct_time_sclera_over_120mN)
+    assert math.isnan(left.sclera_force_mean_mN) and math.isnan(left.pct_time_sclera_over_limit)
+
+
+def test_the_default_limits_are_the_params_ones_and_keep_the_design_names() -> None:
+    from sherlearn import params
+
+    lim = Limits()
+    assert (lim.sclera_limit_n, lim.afc_threshold_n) == (params.SCLERA_LIMIT_N,
+                                                         params.AFC_THRESHOLD_N)
+    assert lim.to_dict() == {"sclera_limit_mN": 120.0, "afc_threshold_mN": 100.0}
+    # DESIGN.md section 4's names hold at the default limit
+    assert "pct_time_sclera_over_120mN" in ARM_METRICS
+    assert "pct_time_sclera_over_100mN" in ARM_METRICS
+    m = episode_metrics(_columns()).to_dict()
+    assert m["limits"] == lim.to_dict()
+    assert set(ARM_METRICS) == set(m["arms"]["right"])
+    agg = aggregate([episode_metrics(_columns())])
+    assert agg["limits"] == lim.to_dict() and set(agg["arms"]["right"]) == set(ARM_METRICS)
+
+
+def test_another_limit_is_counted_and_named() -> None:
+    lim = Limits(sclera_limit_n=0.140, afc_threshold_n=0.060)
+    cols = _columns()  # right: 50 mN for 80 ticks, 130 mN for 20
+    r = arm_metrics(cols, "right", lim)
+    assert r.pct_time_sclera_over_limit == 0.0  # 130 mN is under 140
+    assert r.pct_time_sclera_over_threshold == pytest.approx(20.0)
+    m = episode_metrics(cols, limits=lim)
+    doc = m.to_dict()
+    assert doc["limits"] == pytest.approx({"sclera_limit_mN": 140.0, "afc_threshold_mN": 60.0})
+    right = doc["arms"]["right"]
+    assert right["pct_time_sclera_over_140mN"] == 0.0
+    assert right["pct_time_sclera_over_60mN"] == pytest.approx(20.0)
+    assert "pct_time_sclera_over_120mN" not in right
+    assert set(right) == set(arm_metric_names(lim))
+    agg = aggregate([m, m])
+    assert agg["limits"] == doc["limits"]
+    assert agg["arms"]["right"]["pct_time_sclera_over_60mN"]["mean"] == pytest.approx(20.0)
+    assert Limits.from_dict(doc["limits"]) == lim
+    assert Limits.from_dict(None) == Limits()
+
+
+def test_episodes_over_different_limits_do_not_aggregate() -> None:
+    a = episode_metrics(_columns())
+    b = episode_metrics(_columns(), limits=Limits(sclera_limit_n=0.150))
+    with pytest.raises(ConfigError, match="different limits"):
+        aggregate([a, b])
+    with pytest.raises(ConfigError, match="different limits"):
+        aggregate([a], limits=Limits(afc_threshold_n=0.09))
+    with pytest.raises(ConfigError, match="sclera_limit_n"):
+        Limits(sclera_limit_n=0.0)

@@ -139,6 +139,38 @@ def test_dataset_grouped_by_recorded_conditions(tmp_path: Path) -> None:
     assert "Beside the paper" in md and "290.49 ± 38.89" in md
 
 
+def test_a_report_counted_against_another_limit_says_so(tmp_path: Path) -> None:
+    from sherlearn.errors import DatasetError
+    from sherlearn.metrics import Limits
+    from sherlearn.record import EpisodeWriter
+    from sherlearn.report import build_report, report_from_paths
+    from sherlearn.report.sources import load_inputs
+
+    rng = np.random.default_rng(2)
+    w = EpisodeWriter.create(tmp_path / "ds", fps=100, checkpoint_every=8)
+    for k in range(2):
+        fr = _synthetic_frames(60, 0.15, rng)
+        for t in range(60):
+            w.add_frame({key: v[t] for key, v in fr.items()}, "task")
+        w.save_episode({"mode": "BMAT", "posture": "standing", "trial": k, "success": True})
+    w.finalize()
+    lim = Limits(sclera_limit_n=0.140, afc_threshold_n=0.090)
+    out = tmp_path / "rep"
+    files = report_from_paths([tmp_path / "ds"], out, limits=lim)
+    data = json.loads(files.data.read_text())
+    assert data["limits"] == pytest.approx({"sclera_limit_mN": 140.0, "afc_threshold_mN": 90.0})
+    arms = data["conditions"]["standing BMAT"]["arms"]["right"]
+    assert "pct_time_sclera_over_140mN" in arms and "pct_time_sclera_over_90mN" in arms
+    assert "pct_time_sclera_over_120mN" not in arms
+    md = files.markdown.read_text()
+    assert "% time > 140 mN" in md and "over 140 mN" in md and "120 mN" not in md
+    # the paper's time over 120 mN has no counterpart over 140 mN
+    assert all(r["metric"] != "pct_time_sclera_over_120mN" for r in data["paper_comparison"])
+    mixed = load_inputs([tmp_path / "ds"], lim) + load_inputs([tmp_path / "ds"])
+    with pytest.raises(DatasetError, match="different limits"):
+        build_report(mixed, tmp_path / "rep2")
+
+
 def test_dataset_with_fewer_features_like_an_imported_log(tmp_path: Path) -> None:
     """A real-log import may hold only some features, at its own rate: no error, n/a cells."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -1,41 +1,20 @@
-"""The paper's per-episode metrics, per arm, from per-tick arrays.
-
-One function, :func:`episode_metrics`, serves every source of an episode:
-
-    EpisodeTrace (rollout)  --columns_from_trace-->  \\
-    dataset episode (LeRobot, simulated or imported from real SHER logs) --> columns --> metrics
-
-Columns are keyed by the dataset's feature names (:mod:`sherlearn.features`):
-``observation.sclera_force`` (T, 4) [N] = right F_x, F_y, left F_x, F_y is the one required
-column; ``observation.tip_force`` (T, 6) [N], ``observation.handle_wrench`` (T, 12) [N, N m],
-``safety.afc_active`` (T, 4), ``safety.desired_force`` (T, 4) [N], ``safety.barrier_active``
-(T, 2), ``safety.fault`` (T, 2), ``safety.correction`` (T, 2) and ``timestamp`` (T,) [s] are
-optional (an imported real log has fewer features): a metric whose column is missing is NaN.
-An imported log that holds only the force norm may give ``observation.sclera_force_norm``
-(T, 2) [N] (right, left) instead of the components.
-
-Units are in the names: ``_mN``, ``_um``, ``_s``, ``_N``, ``_Nm``; ``pct_`` is percent of the
-episode's samples (the sampling is uniform: the control tick, or the log's rate).
-"""
+"""One episode's metrics, per arm, from per-tick columns (see :mod:`sherlearn.metrics`)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.metrics.limits import Limits
 from sherlearn.params import ARMS
 
 Array = NDArray[np.float64]
 
-SCLERA_LIMIT_MN = 120.0
-"""Safe sclera force limit [mN] (paper; Ebrahimi et al. 2018)."""
-AFC_THRESHOLD_MN = 100.0
-"""AFC activation threshold T_s [mN] (paper, Algorithm 1)."""
 INTERVENTION_CORRECTION = 1e-4
 """safety.correction [m/s, weighted] above which a tick counts as an intervention (ArmReport)."""
 QP_FAULTS = (3, 4)  # safety.fault codes: solver failure, infeasible
@@ -49,8 +28,11 @@ class ArmMetrics:
 
     sclera_force_mean_mN: float
     sclera_force_max_mN: float
-    pct_time_sclera_over_120mN: float
-    pct_time_sclera_over_100mN: float
+    pct_time_sclera_over_limit: float
+    """% of samples with |F_s| over the sclera-force limit; in the JSON layout named after it:
+    ``pct_time_sclera_over_120mN`` (:attr:`Limits.over_limit_key`)."""
+    pct_time_sclera_over_threshold: float
+    """% of samples with |F_s| over the AFC threshold: ``pct_time_sclera_over_100mN``."""
     tip_force_mean_mN: float
     tip_force_max_mN: float
     handle_force_mean_N: float
@@ -64,6 +46,13 @@ class ArmMetrics:
     pct_time_intervened: float  # fault, AFC, barrier or a correction > 1e-4
     fault_ticks: float
     qp_failures: float  # ticks with a QP failure or infeasibility (fault 3 or 4)
+
+    def to_dict(self, limits: Limits | None = None) -> dict[str, float]:
+        """The JSON layout: the time-over figures named after ``limits`` (default limits)."""
+        lim = limits or Limits()
+        names = {"pct_time_sclera_over_limit": lim.over_limit_key,
+                 "pct_time_sclera_over_threshold": lim.over_threshold_key}
+        return {names.get(k, k): v for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -79,15 +68,27 @@ class EpisodeMetrics:
     tracking_error_mean_um: float
     tracking_error_max_um: float
     arms: dict[str, ArmMetrics] = field(default_factory=dict)
+    limits: Limits = field(default_factory=Limits)
+    """The levels the arms' time-over figures were counted against."""
 
     def to_dict(self) -> dict[str, Any]:
-        out = {k: v for k, v in asdict(self).items() if k != "arms"}
-        out["arms"] = {a: asdict(m) for a, m in self.arms.items()}
+        out = {k: v for k, v in asdict(self).items() if k not in ("arms", "limits")}
+        out["arms"] = {a: m.to_dict(self.limits) for a, m in self.arms.items()}
+        out["limits"] = self.limits.to_dict()
         doc: dict[str, Any] = jsonable(out)
         return doc
 
 
-ARM_METRICS: tuple[str, ...] = tuple(ArmMetrics.__dataclass_fields__)
+def arm_metric_names(limits: Limits | None = None) -> tuple[str, ...]:
+    """The per-arm metric names of the JSON layout, counted against ``limits``."""
+    lim = limits or Limits()
+    names = {"pct_time_sclera_over_limit": lim.over_limit_key,
+             "pct_time_sclera_over_threshold": lim.over_threshold_key}
+    return tuple(names.get(k, k) for k in ArmMetrics.__dataclass_fields__)
+
+
+ARM_METRICS: tuple[str, ...] = arm_metric_names()
+"""The per-arm metric names at the default limits (DESIGN.md section 4)."""
 EPISODE_METRICS: tuple[str, ...] = ("completion_time_s", "pins_touched", "retina_contacts",
                                     "tracking_error_mean_um", "tracking_error_max_um")
 
@@ -171,8 +172,11 @@ def sclera_force_norm_mN(columns: Mapping[str, Any], arm: str) -> Array:
     raise KeyError("observation.sclera_force")
 
 
-def arm_metrics(columns: Mapping[str, Any], arm: str) -> ArmMetrics:
-    """The figures of one arm from an episode's columns (see the module docstring)."""
+def arm_metrics(columns: Mapping[str, Any], arm: str,
+                limits: Limits | None = None) -> ArmMetrics:
+    """The figures of one arm from an episode's columns (see the module docstring), the
+    time-over figures counted against ``limits`` (default :class:`Limits`)."""
+    lim = limits or Limits()
     f = sclera_force_norm_mN(columns, arm)
     i = ARM_INDEX[arm]
     s = ARM_SLICE[arm]
@@ -196,8 +200,8 @@ def arm_metrics(columns: Mapping[str, Any], arm: str) -> ArmMetrics:
     return ArmMetrics(
         sclera_force_mean_mN=_stat(f, np.mean),
         sclera_force_max_mN=_stat(f, np.max),
-        pct_time_sclera_over_120mN=_pct(f[np.isfinite(f)] > SCLERA_LIMIT_MN),
-        pct_time_sclera_over_100mN=_pct(f[np.isfinite(f)] > AFC_THRESHOLD_MN),
+        pct_time_sclera_over_limit=_pct(f[np.isfinite(f)] > lim.sclera_limit_mN),
+        pct_time_sclera_over_threshold=_pct(f[np.isfinite(f)] > lim.afc_threshold_mN),
         tip_force_mean_mN=_stat(tip_n, np.mean) if tip_n is not None else nan,
         tip_force_max_mN=_stat(tip_n, np.max) if tip_n is not None else nan,
         handle_force_mean_N=_stat(hf, np.mean) if hf is not None else nan,
@@ -267,7 +271,7 @@ def _completion_time(columns: Mapping[str, Any], n: int, dt_s: float | None) -> 
 
 
 def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
-                    dt_s: float | None = None) -> EpisodeMetrics:
+                    dt_s: float | None = None, limits: Limits | None = None) -> EpisodeMetrics:
     """Per-episode metrics of an EpisodeTrace or of a dataset episode's columns.
 
     Args:
@@ -279,6 +283,8 @@ def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
             Taken from the trace when ``source`` is one.
         dt_s: sample period [s]; completion time is ``samples * dt_s`` when given, else it
             comes from ``timestamp`` (outcome's ``completion_time_s`` wins over both).
+        limits: the force levels the time-over figures count against (default
+            :class:`Limits`: sherlearn.params' 120 mN limit and 100 mN threshold).
 
     Raises:
         KeyError: the source has no sclera force (``observation.sclera_force``).
@@ -289,6 +295,7 @@ def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
     else:
         columns = source
     out = dict(outcome or {})
+    lim = limits or Limits()
     n = len(sclera_force_norm_mN(columns, "right"))
     err = columns.get("tracking_error_m")
     err_um = np.asarray(err, dtype=float) * 1e6 if err is not None else np.full(1, math.nan)
@@ -302,43 +309,6 @@ def episode_metrics(source: Any, outcome: Mapping[str, Any] | None = None,
         retina_contacts=float(out.get("retina_contacts", math.nan)),
         tracking_error_mean_um=float(out.get("tracking_error_mean_um", _stat(err_um, np.mean))),
         tracking_error_max_um=float(out.get("tracking_error_max_um", _stat(err_um, np.max))),
-        arms={arm: arm_metrics(columns, arm) for arm in ARMS},
+        arms={arm: arm_metrics(columns, arm, lim) for arm in ARMS},
+        limits=lim,
     )
-
-
-def _summary(values: Sequence[float | None]) -> dict[str, float | int | None]:
-    x = np.array([math.nan if v is None else v for v in values], dtype=float)
-    x = x[np.isfinite(x)]
-    if not x.size:
-        return {"n": 0, "mean": None, "sd": None, "min": None, "max": None}
-    return {"n": int(x.size), "mean": float(x.mean()),
-            "sd": float(x.std(ddof=1)) if x.size > 1 else 0.0,
-            "min": float(x.min()), "max": float(x.max())}
-
-
-def aggregate(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]]) -> dict[str, Any]:
-    """Aggregate figures over episodes, in the metrics.json layout (DESIGN.md section 4).
-
-    Each metric becomes ``{n, mean, sd, min, max}`` (SD with ddof=1, over the episodes whose
-    value is known); ``success_rate`` comes with its 95% Wilson interval.
-    """
-    from sherlearn.stats import wilson_interval
-
-    rows = [e.to_dict() if isinstance(e, EpisodeMetrics) else dict(e) for e in episodes]
-    known = [r["success"] for r in rows if r.get("success") is not None]
-    k, n = int(sum(bool(s) for s in known)), len(known)
-    lo, hi = wilson_interval(k, n) if n else (math.nan, math.nan)
-    out: dict[str, Any] = {
-        "episodes": len(rows),
-        "successes": k,
-        "success_rate": k / n if n else None,
-        "success_rate_ci95": [lo, hi],
-    }
-    for name in EPISODE_METRICS:
-        out[name] = _summary([r.get(name) for r in rows])
-    done = [r.get("completion_time_s") for r in rows if r.get("success")]
-    out["completion_time_success_s"] = _summary(done)
-    out["arms"] = {arm: {m: _summary([r["arms"][arm].get(m) for r in rows]) for m in ARM_METRICS}
-                   for arm in ARMS}
-    doc: dict[str, Any] = jsonable(out)
-    return doc

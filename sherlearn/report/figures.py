@@ -13,14 +13,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.metrics import AFC_THRESHOLD_MN, SCLERA_LIMIT_MN
+from sherlearn.metrics import Limits
+from sherlearn.params import CONTROL_DT_S
 
 HANDS = (("right", "dominant (right)"), ("left", "non-dominant (left)"))
-BAR_METRICS = (
-    ("sclera_force_mean_mN", "mean sclera force [mN]"),
-    ("sclera_force_max_mN", "max sclera force [mN]"),
-    ("pct_time_sclera_over_120mN", "time over 120 mN [%]"),
-)
+
+
+def bar_metrics(limits: Limits | None = None) -> tuple[tuple[str, str], ...]:
+    """The bar charts' metrics and titles, the time over the limit named after ``limits``."""
+    lim = limits or Limits()
+    return (
+        ("sclera_force_mean_mN", "mean sclera force [mN]"),
+        ("sclera_force_max_mN", "max sclera force [mN]"),
+        (lim.over_limit_key, f"time over {lim.sclera_limit_mN:g} mN [%]"),
+    )
+
+
+BAR_METRICS = bar_metrics()
+"""The bar charts at the default limits."""
 
 
 def _plt() -> Any:
@@ -33,25 +43,28 @@ def _plt() -> Any:
 
 
 def bar_charts(summary: Mapping[str, Mapping[str, Mapping[str, tuple[float, float, int]]]],
-               path: Path) -> Path:
-    """Bars of mean +- SD per condition and hand: mean, max sclera force, % time > 120 mN.
+               path: Path, limits: Limits | None = None) -> Path:
+    """Bars of mean +- SD per condition and hand: mean, max sclera force, % time over the
+    sclera-force limit (``limits``, default 120 mN; a dashed line on the max chart).
 
     Args:
         summary: condition -> arm -> metric -> (mean, sd, n).
     """
     plt = _plt()
+    lim = limits or Limits()
+    metrics = bar_metrics(lim)
     conds = list(summary)
-    fig, axes = plt.subplots(1, len(BAR_METRICS), figsize=(4.2 * len(BAR_METRICS), 3.6))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6))
     x = np.arange(len(conds))
     width = 0.38
-    for ax, (metric, label) in zip(np.atleast_1d(axes), BAR_METRICS, strict=True):
+    for ax, (metric, label) in zip(np.atleast_1d(axes), metrics, strict=True):
         for k, (arm, hand) in enumerate(HANDS):
             means = [summary[c][arm][metric][0] for c in conds]
             sds = [summary[c][arm][metric][1] for c in conds]
             ax.bar(x + (k - 0.5) * width, np.nan_to_num(means), width, yerr=np.nan_to_num(sds),
                    capsize=3, label=hand, color=("tab:blue", "tab:orange")[k])
         if metric == "sclera_force_max_mN":
-            ax.axhline(SCLERA_LIMIT_MN, color="r", ls="--", lw=0.8)
+            ax.axhline(lim.sclera_limit_mN, color="r", ls="--", lw=0.8)
         ax.set_xticks(x, conds, rotation=20, ha="right", fontsize=8)
         ax.set_title(label, fontsize=9)
         ax.set_ylim(bottom=0.0, top=max(ax.get_ylim()[1], 1.0))
@@ -65,18 +78,22 @@ def bar_charts(summary: Mapping[str, Mapping[str, Mapping[str, tuple[float, floa
 
 
 def force_trace_figure(trace: Mapping[str, NDArray[np.floating]], path: Path,
-                       title: str = "") -> Path:
-    """F_x, F_y, |F| per hand with the 100/120 mN lines and the AFC's desired trajectory.
+                       title: str = "", limits: Limits | None = None,
+                       dt_s: float = CONTROL_DT_S) -> Path:
+    """F_x, F_y, |F| per hand with the AFC threshold and the sclera-force limit (``limits``,
+    default 100 / 120 mN) and the AFC's desired trajectory.
 
     Args:
         trace: ``observation.sclera_force`` (T, 4) [N]; optional ``time_s`` or ``timestamp``
             (T,) [s], ``safety.desired_force`` (T, 4) [N], ``safety.afc_active`` (T, 4).
+        dt_s: the sample period when the trace has no times.
     """
     plt = _plt()
+    lim = limits or Limits()
     f = np.asarray(trace["observation.sclera_force"], dtype=float) * 1e3
     n = len(f)
     t = trace.get("time_s", trace.get("timestamp"))
-    t = np.asarray(t, dtype=float) if t is not None and len(t) == n else np.arange(n) * 0.01
+    t = np.asarray(t, dtype=float) if t is not None and len(t) == n else np.arange(n) * dt_s
     fd = trace.get("safety.desired_force")
     act = trace.get("safety.afc_active")
     fig, axes = plt.subplots(2, 1, figsize=(9.5, 5.2), sharex=True)
@@ -93,8 +110,10 @@ def force_trace_figure(trace: Mapping[str, NDArray[np.floating]], path: Path,
                 d = np.where(d != 0, d, np.nan)
             ax.plot(t, d[:, 0], ls="--", lw=1.0, color="tab:blue", label="$f_{dx}$ (AFC)")
             ax.plot(t, d[:, 1], ls="--", lw=1.0, color="tab:green", label="$f_{dy}$ (AFC)")
-        ax.axhline(SCLERA_LIMIT_MN, color="r", ls="--", lw=0.8, label="120 mN limit")
-        ax.axhline(AFC_THRESHOLD_MN, color="orange", ls=":", lw=0.8, label="100 mN threshold")
+        ax.axhline(lim.sclera_limit_mN, color="r", ls="--", lw=0.8,
+                   label=f"{lim.sclera_limit_mN:g} mN limit")
+        ax.axhline(lim.afc_threshold_mN, color="orange", ls=":", lw=0.8,
+                   label=f"{lim.afc_threshold_mN:g} mN threshold")
         ax.set_ylabel("sclera force [mN]")
         ax.set_title(f"{hand}", fontsize=9)
         ax.grid(alpha=0.3)

@@ -9,14 +9,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sherlearn.metrics import Limits
 from sherlearn.report.tables import (
     ARMS,
     EPISODE_COLUMNS,
-    FORCE_COLUMNS,
     HAND,
-    P_METRICS,
     SAFETY_COLUMNS,
     ConditionSummary,
+    force_columns,
+    p_metrics,
 )
 
 Table = tuple[list[str], list[list[str]]]
@@ -42,15 +43,16 @@ def fmt_p(p: Any) -> str:
     return s + (" *" if p < 0.05 else "")
 
 
-def main_table(summary: dict[str, ConditionSummary]) -> Table:
-    head = ["condition", "hand", "N", "success (95% CI)", *(h for _, h in FORCE_COLUMNS)]
+def main_table(summary: dict[str, ConditionSummary], limits: Limits | None = None) -> Table:
+    columns = force_columns(limits)
+    head = ["condition", "hand", "N", "success (95% CI)", *(h for _, h in columns)]
     rows = []
     for s in summary.values():
         succ = (f"{s.successes}/{s.known} ({fmt(s.ci95[0])}–{fmt(s.ci95[1])})" if s.known
                 else "n/a")
         for arm in ARMS:
             rows.append([s.label, HAND[arm], str(s.n), succ,
-                         *(pm(s.arms[arm][m]) for m, _ in FORCE_COLUMNS)])
+                         *(pm(s.arms[arm][m]) for m, _ in columns)])
     return head, rows
 
 
@@ -68,13 +70,14 @@ def safety_table(summary: dict[str, ConditionSummary]) -> Table:
     return head, rows
 
 
-def p_table(rows_in: Sequence[dict[str, Any]]) -> Table:
-    head = ["comparison", "hand", *(h for _, h in P_METRICS)]
-    show_paper = any(r.get(m + "__paper") is not None for r in rows_in for m, _ in P_METRICS)
+def p_table(rows_in: Sequence[dict[str, Any]], limits: Limits | None = None) -> Table:
+    columns = p_metrics(limits)
+    head = ["comparison", "hand", *(h for _, h in columns)]
+    show_paper = any(r.get(m + "__paper") is not None for r in rows_in for m, _ in columns)
     rows = []
     for r in rows_in:
         cells = []
-        for m, _ in P_METRICS:
+        for m, _ in columns:
             c = fmt_p(r[m])
             if show_paper:
                 c += f" (paper {fmt_p(r.get(m + '__paper'))})"

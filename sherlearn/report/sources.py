@@ -22,7 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
-from sherlearn.metrics import episode_metrics
+from sherlearn.metrics import Limits, episode_metrics
+from sherlearn.results import METRICS_FILE, load_trace, trace_path
 
 Columns = dict[str, NDArray[np.float64]]
 
@@ -66,22 +67,25 @@ def condition_label(condition: Mapping[str, Any], keys: Sequence[str] = GROUP_KE
     return " ".join(parts) or "all"
 
 
-def load_inputs(paths: list[Path]) -> list[ReportEpisode]:
-    """Every episode of every input, in order. Raises DatasetError in one line."""
+def load_inputs(paths: list[Path], limits: Limits | None = None) -> list[ReportEpisode]:
+    """Every episode of every input, in order. Raises DatasetError in one line.
+
+    ``limits``: what a dataset's episodes are counted against (default :class:`Limits`); an
+    eval output's were counted when it was written (its ``limits`` block)."""
     out: list[ReportEpisode] = []
     for p in paths:
-        out.extend(load_input(p))
+        out.extend(load_input(p, limits))
     return out
 
 
-def load_input(path: Path) -> list[ReportEpisode]:
+def load_input(path: Path, limits: Limits | None = None) -> list[ReportEpisode]:
     if not path.exists():
         raise DatasetError(f"input {path} does not exist; pass eval output folders "
                            "(holding metrics.json) or dataset folders (holding meta/info.json)")
-    if (path / "metrics.json").is_file():
+    if (path / METRICS_FILE).is_file():
         return load_eval_output(path)
     if (path / "meta" / "info.json").is_file():
-        return load_dataset_episodes(path)
+        return load_dataset_episodes(path, limits)
     raise DatasetError(f"{path} is neither an eval output (no metrics.json) nor a LeRobot "
                        "dataset (no meta/info.json)")
 
@@ -89,9 +93,9 @@ def load_input(path: Path) -> list[ReportEpisode]:
 # ---------------------------------------------------------------------------- eval outputs
 def load_eval_output(path: Path) -> list[ReportEpisode]:
     try:
-        doc = json.loads((path / "metrics.json").read_text())
+        doc = json.loads((path / METRICS_FILE).read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise DatasetError(f"{path}/metrics.json cannot be read ({err})") from None
+        raise DatasetError(f"{path}/{METRICS_FILE} cannot be read ({err})") from None
     per = doc.get("per_episode")
     if not isinstance(per, list) or not per:
         raise DatasetError(f"{path}/metrics.json has no per_episode entries (an empty eval?)")
@@ -100,18 +104,15 @@ def load_eval_output(path: Path) -> list[ReportEpisode]:
     for k, row in enumerate(per):
         idx = int(row.get("index", k))
         c = {**cond, **(row.get("condition") or {}), "seed": row.get("seed")}
-        trace_path = path / "traces" / f"episode_{idx:04d}.npz"
-        eps.append(ReportEpisode(str(path), idx, c, row, _npz_loader(trace_path)))
+        if "limits" not in row and doc.get("limits"):
+            row = {**row, "limits": doc["limits"]}
+        eps.append(ReportEpisode(str(path), idx, c, row, _npz_loader(trace_path(path, idx))))
     return eps
 
 
 def _npz_loader(p: Path) -> Callable[[], dict[str, NDArray[np.floating]] | None]:
     def load() -> dict[str, NDArray[np.floating]] | None:
-        if not p.is_file():
-            return None
-        from sherlearn.evaluate import load_trace
-
-        return load_trace(p)
+        return load_trace(p) if p.is_file() else None
 
     return load
 
@@ -222,7 +223,7 @@ def read_episode_conditions(root: Path) -> dict[int, dict[str, Any]]:
     return {**{int(k): dict(v or {}) for k, v in side.items()}, **conds}
 
 
-def load_dataset_episodes(root: Path) -> list[ReportEpisode]:
+def load_dataset_episodes(root: Path, limits: Limits | None = None) -> list[ReportEpisode]:
     info = read_info(root)
     if int(info.get("total_episodes", 1) or 0) == 0:
         raise DatasetError(f"dataset {root} has no episodes; record or import some first")
@@ -235,7 +236,8 @@ def load_dataset_episodes(root: Path) -> list[ReportEpisode]:
         if not any(cond.get(k) is not None for k in ("label", *GROUP_KEYS)):
             cond["dataset"] = root.name  # no condition recorded: the dataset is the group
         outcome = {k: cond[k] for k in OUTCOME_KEYS if cond.get(k) is not None}
-        m = episode_metrics(cols, outcome, dt_s=1.0 / fps if fps else None).to_dict()
+        m = episode_metrics(cols, outcome, dt_s=1.0 / fps if fps else None,
+                            limits=limits).to_dict()
         if m.get("seed") is None:
             m["seed"] = None
 

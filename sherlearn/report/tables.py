@@ -9,21 +9,53 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from sherlearn.errors import ConfigError, DatasetError
+from sherlearn.metrics import Limits, common_limits
 from sherlearn.report.paper import PAPER_P_VALUES, PAPER_PAIRS, PAPER_VALUES
 from sherlearn.report.sources import ReportEpisode
 from sherlearn.stats import mean_sd, welch, wilson_interval
 
 ARMS = ("right", "left")
 HAND = {"right": "DH (right)", "left": "NDH (left)"}
-FORCE_COLUMNS = (
-    ("sclera_force_mean_mN", "mean F_s [mN]"),
-    ("sclera_force_max_mN", "max F_s [mN]"),
-    ("pct_time_sclera_over_120mN", "% time > 120 mN"),
-    ("pct_time_sclera_over_100mN", "% time > 100 mN"),
-    ("handle_force_mean_N", "handle force [N]"),
-    ("handle_torque_mean_Nm", "handle torque [N m]"),
-    ("tip_force_max_mN", "max tip force [mN]"),
-)
+Columns = tuple[tuple[str, str], ...]  # (metric name, heading)
+
+
+def force_columns(limits: Limits | None = None) -> Columns:
+    """The force table's columns, the time-over ones named after ``limits``."""
+    lim = limits or Limits()
+    return (
+        ("sclera_force_mean_mN", "mean F_s [mN]"),
+        ("sclera_force_max_mN", "max F_s [mN]"),
+        (lim.over_limit_key, f"% time > {lim.sclera_limit_mN:g} mN"),
+        (lim.over_threshold_key, f"% time > {lim.afc_threshold_mN:g} mN"),
+        ("handle_force_mean_N", "handle force [N]"),
+        ("handle_torque_mean_Nm", "handle torque [N m]"),
+        ("tip_force_max_mN", "max tip force [mN]"),
+    )
+
+
+def p_metrics(limits: Limits | None = None) -> Columns:
+    """The metrics compared between conditions (the paper's Tables II-IV)."""
+    lim = limits or Limits()
+    return (
+        ("sclera_force_mean_mN", "mean sclera force"),
+        ("sclera_force_max_mN", "max sclera force"),
+        ("completion_time_s", "completion time"),
+        (lim.over_limit_key, f"% time over {lim.sclera_limit_mN:g} mN"),
+    )
+
+
+def report_limits(episodes: Sequence[ReportEpisode], limits: Limits | None = None) -> Limits:
+    """The one set of limits the episodes were counted against (their metrics' ``limits``
+    blocks; none means the default), and ``limits`` if given; a DatasetError if they differ."""
+    try:
+        return common_limits([e.metrics for e in episodes], limits)
+    except ConfigError as err:
+        raise DatasetError(f"the report's inputs: {err}") from None
+
+
+FORCE_COLUMNS = force_columns()
+"""The force table's columns at the default limits."""
 SAFETY_COLUMNS = (
     ("afc_activations", "AFC activations"),
     ("pct_time_afc_active", "% time AFC active"),
@@ -39,12 +71,8 @@ EPISODE_COLUMNS = (
     ("pins_touched", "pins touched"),
     ("retina_contacts", "retina contacts"),
 )
-P_METRICS = (
-    ("sclera_force_mean_mN", "mean sclera force"),
-    ("sclera_force_max_mN", "max sclera force"),
-    ("completion_time_s", "completion time"),
-    ("pct_time_sclera_over_120mN", "% time over 120 mN"),
-)
+P_METRICS = p_metrics()
+"""The compared metrics at the default limits."""
 Stat = tuple[float, float, int]  # mean, sd, n
 
 
@@ -75,9 +103,10 @@ class ConditionSummary:
     arms: dict[str, dict[str, Stat]]
 
 
-def summarize(groups: dict[str, list[ReportEpisode]]) -> dict[str, ConditionSummary]:
+def summarize(groups: dict[str, list[ReportEpisode]],
+              limits: Limits | None = None) -> dict[str, ConditionSummary]:
     out = {}
-    arm_metrics = [m for m, _ in FORCE_COLUMNS + SAFETY_COLUMNS]
+    arm_metrics = [m for m, _ in force_columns(limits) + SAFETY_COLUMNS]
     for label, eps in groups.items():
         known = [e.metrics.get("success") for e in eps if e.metrics.get("success") is not None]
         k = sum(bool(s) for s in known)
@@ -98,13 +127,14 @@ def pairs(labels: Sequence[str], max_pairs: int = 15) -> list[tuple[str, str]]:
     return list(itertools.combinations(labels, 2))[:max_pairs]
 
 
-def p_values(groups: dict[str, list[ReportEpisode]]) -> list[dict[str, Any]]:
+def p_values(groups: dict[str, list[ReportEpisode]],
+             limits: Limits | None = None) -> list[dict[str, Any]]:
     """Welch p-values per pair, hand and metric (the paper's Tables II-IV)."""
     rows = []
     for a, b in pairs(list(groups)):
         for arm in ARMS:
             row: dict[str, Any] = {"a": a, "b": b, "arm": arm}
-            for m, _ in P_METRICS:
+            for m, _ in p_metrics(limits):
                 res = welch(values(groups[a], arm, m), values(groups[b], arm, m))
                 row[m] = res.p
                 row[m + "__t"] = res.t
@@ -114,13 +144,17 @@ def p_values(groups: dict[str, list[ReportEpisode]]) -> list[dict[str, Any]]:
 
 
 def paper_comparison(summary: dict[str, ConditionSummary]) -> list[dict[str, Any]]:
-    """Ours beside the paper's, for each published figure whose condition we have."""
+    """Ours beside the paper's, for each published figure whose condition we have (a figure
+    over the paper's 120 mN has no counterpart when we counted against another limit)."""
     rows = []
     for (cond, arm, metric), (pm, psd) in PAPER_VALUES.items():
         if cond not in summary:
             continue
         s = summary[cond]
-        ours = s.episode[metric] if arm == "both" else s.arms[arm][metric]
+        mine = s.episode if arm == "both" else s.arms[arm]
+        if metric not in mine:
+            continue
+        ours = mine[metric]
         rows.append({"condition": cond, "arm": arm, "metric": metric, "paper_mean": pm,
                      "paper_sd": psd, "ours_mean": ours[0], "ours_sd": ours[1], "n": ours[2]})
     return rows
