@@ -165,8 +165,8 @@ def test_eval_takes_agent_and_the_old_policy_with_one_deprecation_line(
 
 def test_record_old_spellings_are_aliases(tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    from sherlearn.commands.record import _who
     from sherlearn.cli import build_parser
+    from sherlearn.commands.record import _who
 
     parser = build_parser()
 
@@ -187,8 +187,8 @@ def test_record_old_spellings_are_aliases(tmp_path: Path,
 
 
 def test_teleop_old_operator_spelling_is_an_alias(capsys: pytest.CaptureFixture[str]) -> None:
-    from sherlearn.commands.teleop import _who
     from sherlearn.cli import build_parser
+    from sherlearn.commands.teleop import _who
 
     parser = build_parser()
     agent, note = _who(parser.parse_args(["teleop", "--operator", "bmac:standing", "--seed",
