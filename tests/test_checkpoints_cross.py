@@ -29,6 +29,7 @@ from sherlearn.cli import main
 from sherlearn.errors import CheckpointError
 from sherlearn.evaluate import env_features
 from sherlearn.features import ENV_STATE_KEY
+from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.policies.loader import load_policy
 
 TINY = ["--steps", "2", "--batch-size", "4", "--chunk", "8", "--n-action-steps", "4",
@@ -194,7 +195,7 @@ def test_dataset_without_environment_state_trains_and_evaluates(tmp_path: Path) 
 
     root = tmp_path / "old_demos"
     feats = {k: v for k, v in dataset_features().items() if k != ENV_STATE_KEY}
-    writer = EpisodeWriter.create(root, fps=100, features=feats, checkpoint_every=2)
+    writer = EpisodeWriter.create(root, fps=CONTROL_RATE_HZ, features=feats, checkpoint_every=2)
     env = gym.make("sherlearn/VesselFollowing-v0", time_limit_s=0.5).unwrapped
     for seed in (0, 1):
         frames: list[dict[str, Any]] = []

@@ -12,6 +12,7 @@ from pathlib import Path
 from _policy_data import record_scripted
 
 from sherlearn.cli import main
+from sherlearn.params import SCLERA_LIMIT_N
 
 
 def test_record_train_bc_evaluate(tmp_path: Path) -> None:
@@ -29,4 +30,4 @@ def test_record_train_bc_evaluate(tmp_path: Path) -> None:
     metrics = json.loads((ev / "metrics.json").read_text())
     assert metrics["episodes"] == 2
     assert sum(e["success"] for e in metrics["per_episode"]) >= 1, metrics["per_episode"]
-    assert metrics["arms"]["right"]["sclera_force_max_mN"]["max"] <= 120.0
+    assert metrics["arms"]["right"]["sclera_force_max_mN"]["max"] <= 1e3 * SCLERA_LIMIT_N

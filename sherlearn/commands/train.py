@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from sherlearn.commands._args import (
+    add_safety_argument,
     check_output_folder,
     nonnegative_float,
     nonnegative_int,
@@ -102,8 +103,7 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _rl_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--safety", default=RLConfig.safety, choices=["barrier", "paper", "off"],
-                   help=f"sac/ppo: safety-layer mode of the shield (default {RLConfig.safety})")
+    add_safety_argument(p, RLConfig.safety, what="; sac/ppo: the shield's mode")
     p.add_argument("--episode-s", type=positive_float, default=RLConfig.episode_s,
                    help=f"sac/ppo: episode length in simulated seconds (default "
                    f"{RLConfig.episode_s:g})")

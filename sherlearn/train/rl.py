@@ -108,7 +108,8 @@ def warm_start(model: Any, algo: Algorithm, columns: Columns, norm: Normalizer,
     first = last = float("nan")
     for i in range(steps):
         idx = torch.from_numpy(rng.integers(0, x.shape[0], 256))
-        loss = (algo.mean_action(policy, x[idx]) - y[idx]).pow(2).mean()
+        pred: Any = algo.mean_action(policy, x[idx])
+        loss = (pred - y[idx]).pow(2).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
