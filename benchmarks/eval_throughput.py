@@ -34,11 +34,11 @@ def main() -> int:
     args = ap.parse_args()
 
     from sherlearn.env.factory import make_env
-    from sherlearn.evaluate import make_jobs, resolve_policy, run_jobs
+    from sherlearn.evaluate import make_jobs, resolve_agent, run_jobs
     from sherlearn.robot.runner import run_episode
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    policy = resolve_policy("scripted")
+    policy = resolve_agent("scripted")
     jobs = make_jobs(policy, args.episodes, seed=0, time_limit_s=args.time_limit_s)
 
     t0, c0 = time.perf_counter(), time.process_time()
