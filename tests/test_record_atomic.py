@@ -22,11 +22,10 @@ from sherlearn import cli  # noqa: E402
 from sherlearn.errors import DatasetError  # noqa: E402
 from sherlearn.record import (  # noqa: E402
     EpisodeWriter,
+    files,
     load_dataset,
     read_conditions,
-    staging,  # noqa: E402
 )
-from sherlearn.record import dataset as dataset_mod  # noqa: E402
 
 REPO = "sherlearn/test"
 RECORD = ["record", "--resume", "--episodes", "1", "--episode-time-s", "0.1", "--no-log",
@@ -191,8 +190,7 @@ def test_a_save_stopped_at_any_step_loads_and_resumes(tmp_path: Path,
             if next(calls) == stop:
                 raise _Killed(name)
 
-        monkeypatch.setattr(dataset_mod, "test_hook", hook)
-        monkeypatch.setattr(staging, "test_hook", hook)
+        monkeypatch.setattr(files, "test_hook", hook)  # every save step calls files.test_hook
         with pytest.raises(_Killed):
             w.save_episode({"seed": 2})
         monkeypatch.undo()
@@ -206,7 +204,7 @@ def test_a_save_stopped_at_any_step_loads_and_resumes(tmp_path: Path,
         published = k > steps.index("publish")  # the sidecar names the new state
         w2 = EpisodeWriter.resume(root, REPO)
         assert w2.num_episodes == (3 if published else 2), step
-        assert not (root / staging.STAGE).exists()
+        assert not (root / files.STAGE).exists()
         for fr in frames(5, seed=4):
             w2.add_frame(fr, "t")
         w2.save_episode({"seed": 9})

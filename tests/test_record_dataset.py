@@ -220,7 +220,7 @@ def test_fast_save_writes_the_same_files_as_lerobot(tmp_path: Path) -> None:
 def test_arrow_columns_match_datasets_row_encoding() -> None:
     import datasets
 
-    from sherlearn.record.dataset import _arrow_columns
+    from sherlearn.record.fast_save import _arrow_columns
 
     feats = datasets.Features({
         "v": datasets.List(datasets.Value("float32"), length=3),

@@ -3,7 +3,7 @@ loadable by plain lerobot; resume then continues with contiguous indices; the tr
 is refused without --salvage and converts with it.
 
 And :func:`sweep`: SIGKILL at random moments of `sherlearn record --resume`, many of them inside
-saves. The save hook (``SHERLEARN_TEST_SAVE_TRACE`` / ``_PAUSE_S``, sherlearn.record.staging)
+saves. The save hook (``SHERLEARN_TEST_SAVE_TRACE`` / ``_PAUSE_S``, sherlearn.record.files)
 writes a line before each step of a save (lerobot's staged writes, the sidecar, each rename)
 and pauses there, so a save lasts ~0.3 s; the kill comes a random delay after the start of the
 run's first or second save (or at a random moment from the start of the process). After every

@@ -17,9 +17,11 @@ from sherlearn.errors import DatasetError  # noqa: E402
 from sherlearn.record import load_dataset, read_conditions  # noqa: E402
 from sherlearn.record.convert import convert_log  # noqa: E402
 from sherlearn.record.foxglove_msgs import TOPICS as FOX_TOPICS  # noqa: E402
-from sherlearn.record.mcap_log import read_session, schemas  # noqa: E402
+from sherlearn.record.mcap_read import read_session  # noqa: E402
+from sherlearn.record.mcap_schemas import schemas  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
 from sherlearn.report.sources import CONDITION_COLUMN  # noqa: E402
+from sherlearn.teleop.scripted import ScriptedSurgeon  # noqa: E402
 
 TICK_TOPICS = ("/observation", "/action", "/safety", "/right/sclera_force",
                "/left/sclera_force", "/joint_state")
@@ -39,7 +41,8 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     base = tmp_path_factory.mktemp("mcap")
     root, log = base / "demos", base / "s.mcap"
     res = record_session(RecordConfig(root=root, episodes=2, episode_time_s=0.4, seed=7,
-                                      progress=False, log_path=log), controls=RerecordFirst())
+                                      progress=False, log_path=log), ScriptedSurgeon(),
+                         controls=RerecordFirst())
     assert res.saved == [0, 1] and res.discarded == 1
     return root, log
 

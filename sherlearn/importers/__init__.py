@@ -3,7 +3,7 @@
     PATH (file or folder) -> sources: SHER robot-log CSV | other CSV + column map
                                       | ROS 1 bag | ROS 2 bag | MCAP (rosbags, topic map)
       -> Episode (every dataset feature, NaN where the source has nothing) per file
-      -> EpisodeWriter (sherlearn.record.dataset): a LeRobot v3.0 dataset, one episode per source
+      -> EpisodeWriter (sherlearn.record.writer): a LeRobot v3.0 dataset, one episode per source
 
 Everything is parsed before anything is written, so a malformed file leaves no half dataset.
 CSV rows are taken one per frame (no resampling: force metrics stay those of the file), so the
@@ -27,6 +27,7 @@ from sherlearn.importers.csv_log import (
     sher_robot_log_map,
 )
 from sherlearn.importers.frames import Episode
+from sherlearn.params import CONTROL_RATE_HZ
 
 __all__ = [
     "ColumnMap", "Episode", "ImportResult", "TopicMap", "import_paths", "load_column_map",
@@ -89,10 +90,10 @@ def read_sources(paths: list[str | Path], column_map: ColumnMap | None = None,
 
 
 def choose_fps(episodes: list[Episode], fps: int | None) -> int:
-    """The dataset's fps: given, else the CSVs' common measured rate, else 100."""
+    """The dataset's fps: given, else the CSVs' common measured rate, else the control rate."""
     rates = [(e.condition.get("file", "?"), e.rate_hz) for e in episodes if e.rate_hz]
     if fps is None:
-        fps = int(round(rates[0][1])) if rates else 100
+        fps = int(round(rates[0][1])) if rates else CONTROL_RATE_HZ
         if fps < 1:
             raise DatasetError(f"{rates[0][0]}: rows come at {rates[0][1]:.2g} Hz, below 1 fps; "
                                "pass --fps")
@@ -111,7 +112,7 @@ def import_paths(paths: list[str | Path], root: str | Path, *, fps: int | None =
                  column_map: ColumnMap | None = None, topic_map: TopicMap | None = None,
                  repo_id: str = DEFAULT_REPO_ID, resume: bool = False) -> ImportResult:
     """Import sources into the dataset at ``root`` (new, or appended to with ``resume``)."""
-    from sherlearn.record.dataset import EpisodeWriter
+    from sherlearn.record.writer import EpisodeWriter
 
     if fps is not None and fps < 1:
         raise ConfigError(f"--fps must be a positive integer, got {fps}")

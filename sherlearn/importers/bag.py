@@ -6,7 +6,7 @@ hold which arm's readings and commands; its default is the live backend's topics
 it is. A topic map file (``sherlearn import --topic-map MAP``, YAML or JSON) overrides fields of
 :class:`~sherlearn.robot.ros.config.ArmTopics` per arm::
 
-    fps: 100                      # the dataset's frame rate (default 100, the control rate)
+    fps: 100                      # the dataset's frame rate (default: the control rate)
     task_topic: /sherlearn/task   # optional: the stand-in's task state (targets, progress)
     arms:
       right: {pose: /eye_robot/FrameEE, joints: /eye_robot/JointState,
@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError, DatasetError, parse_error
 from sherlearn.importers.frames import Episode, blank, put
-from sherlearn.params import ARMS
+from sherlearn.params import ARMS, CONTROL_RATE_HZ
 from sherlearn.robot.ros import msgs
 from sherlearn.robot.ros.config import ArmTopics, default_topics
 
@@ -127,30 +127,10 @@ def _norm_type(msgtype: str) -> str:
 
 def read_bag(path: str | Path, tmap: TopicMap | None = None, fps: int | None = None) -> Episode:
     """One bag (or MCAP file) -> one :class:`Episode` on a uniform grid at ``fps``."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
     tmap = tmap or TopicMap.default()
-    fps = fps or tmap.fps or 100
-    want = _wanted(tmap)
-    raw: dict[str, list[tuple[int, Any]]] = {t: [] for t in want}
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        with reader:
-            found = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
-            for topic, type_name in want.items():
-                if topic in found and type_name and found[topic] != type_name:
-                    raise DatasetError(f"{path}: topic {topic} holds {found[topic]}, the topic "
-                                       f"map expects {type_name}; fix the map's *_type fields")
-            conns = [c for c in reader.connections if c.topic in want]
-            for con, stamp_ns, data in reader.messages(connections=conns) if conns else ():
-                raw[con.topic].append((int(stamp_ns), reader.deserialize(data, con.msgtype)))
-    except DatasetError:
-        raise
-    except Exception as err:  # noqa: BLE001 - rosbags raises many kinds on a bad file
-        raise DatasetError(f"{path}: cannot read as a ROS bag / MCAP file: "
-                           f"{type(err).__name__}: {err}") from None
+    fps = fps or tmap.fps or CONTROL_RATE_HZ
+    raw, found = _read_messages(path, _wanted(tmap))
     present = [a for a in ARMS if raw.get(tmap.arms[a].joints) and raw.get(tmap.arms[a].sclera_force)]
     if not present:
         expect = ", ".join(t for a in ARMS for t in (tmap.arms[a].joints, tmap.arms[a].sclera_force))
@@ -174,6 +154,33 @@ def read_bag(path: str | Path, tmap: TopicMap | None = None, fps: int | None = N
                  "topics": sorted(t for t in raw if raw[t])}
     task = _task_text(raw.get(tmap.task_topic) or [], path)
     return Episode(frames, task, condition, None)
+
+
+def _read_messages(path: Path, want: dict[str, str]
+                   ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
+    """The wanted topics' messages (receive stamp [ns], message), and every topic the file
+    has with its type; DatasetError on a bad file or a topic of another type."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    raw: dict[str, list[tuple[int, Any]]] = {t: [] for t in want}
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        with reader:
+            found = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
+            for topic, type_name in want.items():
+                if topic in found and type_name and found[topic] != type_name:
+                    raise DatasetError(f"{path}: topic {topic} holds {found[topic]}, the topic "
+                                       f"map expects {type_name}; fix the map's *_type fields")
+            conns = [c for c in reader.connections if c.topic in want]
+            for con, stamp_ns, data in reader.messages(connections=conns) if conns else ():
+                raw[con.topic].append((int(stamp_ns), reader.deserialize(data, con.msgtype)))
+    except DatasetError:
+        raise
+    except Exception as err:  # noqa: BLE001 - rosbags raises many kinds on a bad file
+        raise DatasetError(f"{path}: cannot read as a ROS bag / MCAP file: "
+                           f"{type(err).__name__}: {err}") from None
+    return raw, found
 
 
 def _wanted(tmap: TopicMap) -> dict[str, str]:

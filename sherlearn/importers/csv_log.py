@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError, DatasetError, parse_error
 from sherlearn.importers.frames import Episode, blank, element_index
@@ -221,7 +222,22 @@ def read_csv(path: str | Path, cmap: ColumnMap) -> Episode:
     if missing := [c for c in cmap.columns() if c not in index]:
         raise DatasetError(f"{path}:{first_line - 1}: the header has no column "
                            f"{', '.join(missing)} (it has: {', '.join(names)})")
-    wanted = cmap.columns()
+    by_col = _numbers(path, rows, index, cmap.columns())
+    _check_norms(path, rows, by_col, cmap)
+    frames = blank(len(rows))
+    for key, elems in cmap.features.items():
+        for name, spec in elems.items():
+            frames[key][:, element_index(key, name)] = by_col[spec.column] * spec.scale + spec.offset
+    condition: dict[str, Any] = {"source": cmap.name, "file": path.name, "rows": len(rows),
+                                 "arms": list(cmap.arms)}
+    rate = _timing(path, rows, by_col, cmap, condition)
+    task = cmap.task or _task_from_name(path, condition)
+    return Episode(frames, task, condition, rate)
+
+
+def _numbers(path: Path, rows: list[tuple[int, list[str]]], index: dict[str, int],
+             wanted: list[str]) -> dict[str, NDArray[np.float64]]:
+    """Column name -> its values (float), for the ``wanted`` columns."""
     data = np.empty((len(rows), len(wanted)))
     for r, (lineno, fields) in enumerate(rows):
         for c, col in enumerate(wanted):
@@ -231,7 +247,12 @@ def read_csv(path: str | Path, cmap: ColumnMap) -> Episode:
             except ValueError:
                 raise DatasetError(f"{path}:{lineno}: column {col!r} (field {index[col] + 1}) "
                                    f"is {text!r}, not a number") from None
-    by_col = {name: data[:, i] for i, name in enumerate(wanted)}
+    return {name: data[:, i] for i, name in enumerate(wanted)}
+
+
+def _check_norms(path: Path, rows: list[tuple[int, list[str]]],
+                 by_col: dict[str, NDArray[np.float64]], cmap: ColumnMap) -> None:
+    """The map's norm checks: DatasetError where a norm column is not the hypot of others."""
     for chk in cmap.norm_checks:
         err = np.abs(np.hypot(*(by_col[c] for c in chk["of"])) - by_col[chk["norm"]])
         if err.size and float(err.max()) > float(chk.get("tol", 1e-6)):
@@ -240,26 +261,26 @@ def read_csv(path: str | Path, cmap: ColumnMap) -> Episode:
                 f"{path}:{rows[bad][0]}: {chk['norm']} is not the norm of "
                 f"{' and '.join(chk['of'])} (off by {err[bad]:.3g}): this file does not have "
                 f"the layout of map {cmap.name!r}")
-    frames = blank(len(rows))
-    for key, elems in cmap.features.items():
-        for name, spec in elems.items():
-            frames[key][:, element_index(key, name)] = by_col[spec.column] * spec.scale + spec.offset
-    condition: dict[str, Any] = {"source": cmap.name, "file": path.name, "rows": len(rows),
-                                 "arms": list(cmap.arms)}
-    rate = None
-    if cmap.time is not None:
-        t = by_col[cmap.time.column] * cmap.time.scale
-        dt = np.diff(t)
-        if dt.size and not np.all(dt > 0):
-            k = int(np.argmax(dt <= 0)) + 1
-            raise DatasetError(f"{path}:{rows[k][0]}: time column {cmap.time.column!r} does not "
-                               "increase")
-        if dt.size:
-            rate = float(1.0 / np.median(dt))
-            condition.update(start_time_s=float(t[0]), duration_s=float(t[-1] - t[0]),
-                             rate_hz=round(rate, 3))
-    task = cmap.task or _task_from_name(path, condition)
-    return Episode(frames, task, condition, rate)
+
+
+def _timing(path: Path, rows: list[tuple[int, list[str]]], by_col: dict[str, NDArray[np.float64]],
+            cmap: ColumnMap, condition: dict[str, Any]) -> float | None:
+    """The rows' measured rate [Hz] (None without a time column, or with one row); the start
+    time and duration go in ``condition``."""
+    if cmap.time is None:
+        return None
+    t = by_col[cmap.time.column] * cmap.time.scale
+    dt = np.diff(t)
+    if dt.size and not np.all(dt > 0):
+        k = int(np.argmax(dt <= 0)) + 1
+        raise DatasetError(f"{path}:{rows[k][0]}: time column {cmap.time.column!r} does not "
+                           "increase")
+    if not dt.size:
+        return None
+    rate = float(1.0 / np.median(dt))
+    condition.update(start_time_s=float(t[0]), duration_s=float(t[-1] - t[0]),
+                     rate_hz=round(rate, 3))
+    return rate
 
 
 def _read_rows(path: Path, cmap: ColumnMap) -> tuple[list[str], list[tuple[int, list[str]]], int]:

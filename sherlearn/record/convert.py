@@ -11,12 +11,15 @@ viewing, not converted.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from sherlearn.errors import ConfigError, DatasetError
-from sherlearn.record.dataset import DEFAULT_REPO_ID, DEFAULT_ROBOT_TYPE, EpisodeWriter
-from sherlearn.record.mcap_log import feature_names_match, read_session
+from sherlearn.record.mcap_read import Attempt, feature_names_match, read_session
+from sherlearn.record.spec import DEFAULT_REPO_ID, DEFAULT_ROBOT_TYPE
+from sherlearn.record.writer import EpisodeWriter
 
 
 @dataclass
@@ -43,37 +46,18 @@ def convert_log(log: str | Path, root: str | Path, repo_id: str | None = None,
     if diff := feature_names_match(meta):
         raise DatasetError(f"{log}: its features differ from this sherlearn's: "
                            + "; ".join(diff))
-    rate = float(meta["control_rate_hz"])
-    fps = int(fps if fps is not None else meta.get("dataset_fps", round(rate)))
-    ratio = rate / fps if fps > 0 else 0.0
-    stride = round(ratio)
-    if fps < 1 or stride < 1 or abs(ratio - stride) > 1e-6:
-        n = round(rate)
-        valid = ", ".join(str(d) for d in range(n, 0, -1) if n % d == 0)
-        raise ConfigError(f"--fps {fps} does not divide the log's {rate:g} Hz rate; choose one "
-                          f"of: {valid}")
-    repo_id = repo_id or meta.get("repo_id", DEFAULT_REPO_ID)
-    robot_type = meta.get("robot_type", DEFAULT_ROBOT_TYPE)
+    fps, stride = _fps_and_stride(meta, fps)
     result = ConvertResult(fps=fps)
     writer: EpisodeWriter | None = None
     try:
         for att in attempts:
-            if att.status != "saved" and not include_unsaved:
-                result.skipped.append(f"attempt {att.attempt} ({att.status}"
-                                      f"{': ' + att.reason if att.reason else ''})")
-                continue
-            if not att.frames:
-                result.skipped.append(f"attempt {att.attempt} (no frames)")
+            if (why := _skip(att, include_unsaved)) is not None:
+                result.skipped.append(why)
                 continue
             if writer is None:
-                writer = (EpisodeWriter.resume(root, repo_id, fps, robot_type)
-                          if resume else EpisodeWriter.create(root, repo_id, fps, robot_type))
-            for frame in att.frames[::stride]:
-                writer.add_frame(frame, att.task)
-            cond = {**att.condition, "fps": fps, "source": "sherlearn convert",
-                    "log": {"file": Path(log).name, "attempt": att.attempt,
-                            "status": att.status, "episode_index": att.episode_index}}
-            result.episodes.append(writer.save_episode(cond))
+                writer = _open_writer(root, repo_id or meta.get("repo_id", DEFAULT_REPO_ID), fps,
+                                      meta.get("robot_type", DEFAULT_ROBOT_TYPE), resume)
+            result.episodes.append(_write_attempt(writer, att, stride, fps, Path(log).name))
     finally:
         if writer is not None:
             writer.finalize()
@@ -83,3 +67,45 @@ def convert_log(log: str | Path, root: str | Path, repo_id: str | None = None,
                            + (f" (skipped: {', '.join(result.skipped)})" if result.skipped
                               else ""))
     return result
+
+
+def _fps_and_stride(meta: Mapping[str, Any], fps: int | None) -> tuple[int, int]:
+    """The dataset's fps (default: the session's) and the ticks per frame; ConfigError when
+    it does not divide the log's control rate."""
+    rate = float(meta["control_rate_hz"])
+    fps = int(fps if fps is not None else meta.get("dataset_fps", round(rate)))
+    ratio = rate / fps if fps > 0 else 0.0
+    stride = round(ratio)
+    if fps < 1 or stride < 1 or abs(ratio - stride) > 1e-6:
+        n = round(rate)
+        valid = ", ".join(str(d) for d in range(n, 0, -1) if n % d == 0)
+        raise ConfigError(f"--fps {fps} does not divide the log's {rate:g} Hz rate; choose one "
+                          f"of: {valid}")
+    return fps, stride
+
+
+def _skip(att: Attempt, include_unsaved: bool) -> str | None:
+    """Why the attempt is not converted (None: it is)."""
+    if att.status != "saved" and not include_unsaved:
+        return (f"attempt {att.attempt} ({att.status}"
+                f"{': ' + att.reason if att.reason else ''})")
+    if not att.frames:
+        return f"attempt {att.attempt} (no frames)"
+    return None
+
+
+def _open_writer(root: str | Path, repo_id: str, fps: int, robot_type: str,
+                 resume: bool) -> EpisodeWriter:
+    return (EpisodeWriter.resume(root, repo_id, fps, robot_type)
+            if resume else EpisodeWriter.create(root, repo_id, fps, robot_type))
+
+
+def _write_attempt(writer: EpisodeWriter, att: Attempt, stride: int, fps: int,
+                   log_name: str) -> int:
+    """Every ``stride``-th tick of the attempt as one episode; returns its index."""
+    for frame in att.frames[::stride]:
+        writer.add_frame(frame, att.task)
+    cond = {**att.condition, "fps": fps, "source": "sherlearn convert",
+            "log": {"file": log_name, "attempt": att.attempt,
+                    "status": att.status, "episode_index": att.episode_index}}
+    return writer.save_episode(cond)

@@ -19,26 +19,25 @@ import base64
 import json
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from sherlearn.errors import DatasetError
-from sherlearn.record.staging import (
+from sherlearn.record.files import (
     INFO,
     SNAPSHOT_FILES,
     STAGE,
+    TRACKED_DIRS,
     atomic_write_bytes,
-    b64,
     commit_files,
+    disk_commit,
     file_sizes,
-    inspect,
     parquet_rows,
-    settle,
 )
-
-SIDECAR = "meta/sherlearn.json"
+from sherlearn.record.integrity import DatasetState, inspect, settle
+from sherlearn.record.spec import SIDECAR
 
 
 @dataclass(frozen=True)
@@ -182,6 +181,20 @@ def _plan_info(root: Path, side: dict[str, Any] | None) -> dict[str, Any]:
                        "this is not a dataset sherlearn can repair")
 
 
+@dataclass
+class _Plan:
+    """What a repair does: keep episodes 0..m-1 (``frames`` frames), move ``move`` to the
+    backup, rewrite ``rewrite`` without the dropped rows, write ``new_small``."""
+
+    m: int
+    frames: int
+    dropped: tuple[int, ...]
+    lines: list[str]
+    move: list[str] = field(default_factory=list)
+    rewrite: list[str] = field(default_factory=list)
+    new_small: dict[str, bytes] = field(default_factory=dict)
+
+
 def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
     """Restore the last good state of the dataset at ``root`` (see the module docstring).
 
@@ -197,13 +210,40 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
     side, side_problem = _sidecar(root)
     state = inspect(root, side)
     if not state.damage and not side_problem:
-        lines = [] if dry_run else settle(root, side, state)
-        if dry_run and (state.interrupted or (root / STAGE).exists()):
-            lines = ["would complete an interrupted save"]
-        n = int((side or {}).get("commit", {}).get("total_episodes", state.episodes)) \
-            if state.interrupted else state.episodes
-        return RepairResult(n, state.frames, (), ("nothing is damaged", *lines), None)
+        return _undamaged(root, side, state, dry_run)
+    plan = _plan(root, side, side_problem, state)
+    if dry_run:
+        return RepairResult(plan.m, plan.frames, plan.dropped, tuple(plan.lines), None)
+    backup = _backup_folder(root)
+    _apply(root, plan, backup, side_problem is not None)
+    if side is not None:
+        side["conditions"] = {k: v for k, v in side.get("conditions", {}).items()
+                              if int(k) < plan.m}
+        side.pop("previous", None)
+        side["commit"] = disk_commit(root, plan.m, plan.frames)
+        atomic_write_bytes(root / SIDECAR, json.dumps(side, indent=1).encode())
+    after = inspect(root, side)
+    if after.damage:
+        raise DatasetError(f"{root}: still damaged after repair ({after.damage[0]}); the "
+                           f"files moved are in {backup}")
+    plan.lines.append(f"backup of every file moved or replaced: {backup}")
+    return RepairResult(plan.m, plan.frames, plan.dropped, tuple(plan.lines), backup)
 
+
+def _undamaged(root: Path, side: dict[str, Any] | None, state: DatasetState,
+               dry_run: bool) -> RepairResult:
+    """Nothing is damaged: complete an interrupted save (unless ``dry_run``)."""
+    lines = [] if dry_run else settle(root, side, state)
+    if dry_run and (state.interrupted or (root / STAGE).exists()):
+        lines = ["would complete an interrupted save"]
+    n = int((side or {}).get("commit", {}).get("total_episodes", state.episodes)) \
+        if state.interrupted else state.episodes
+    return RepairResult(n, state.frames, (), ("nothing is damaged", *lines), None)
+
+
+def _plan(root: Path, side: dict[str, Any] | None, side_problem: str | None,
+          state: DatasetState) -> _Plan:
+    """Which episodes stay, which files move, are rewritten or written anew."""
     info = _plan_info(root, side)
     sizes = _recorded_sizes(side)
     on_disk = file_sizes(root)
@@ -211,15 +251,22 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
     rows, holds = _episode_rows(root, intact)
     m, frames, why = _kept_run(root, info, rows, intact)
     before = max([int(info.get("total_episodes", 0)), *[e + 1 for e in rows]], default=0)
-    dropped = tuple(range(m, before))
+    plan = _Plan(m, frames, tuple(range(m, before)),
+                 list(state.damage) if not side_problem else [side_problem, *state.damage])
+    plan.lines.append(f"keeping episodes 0..{m - 1} ({frames} frames)" if m else
+                      "keeping no episode")
+    if plan.dropped:
+        plan.lines.append(f"dropping episode(s) {plan.dropped[0]}..{plan.dropped[-1]}: "
+                          f"episode {m}: {why}")
     kept_rows = [rows[e] for e in range(m)]
-    lines = list(state.damage) if not side_problem else [side_problem, *state.damage]
-    lines.append(f"keeping episodes 0..{m - 1} ({frames} frames)" if m else
-                 "keeping no episode")
-    if dropped:
-        lines.append(f"dropping episode(s) {dropped[0]}..{dropped[-1]}: episode {m}: {why}")
+    _plan_files(root, info, kept_rows, holds, on_disk, plan)
+    _plan_small_files(root, side, info, intact, kept_rows, plan)
+    return plan
 
-    # files: keep, rewrite (holding kept and dropped rows), or move to the backup
+
+def _plan_files(root: Path, info: dict[str, Any], kept_rows: list[dict[str, Any]],
+                holds: dict[str, list[int]], on_disk: dict[str, int], plan: _Plan) -> None:
+    """Files to keep, rewrite (holding kept and dropped rows), or move to the backup."""
     keep_data = {info["data_path"].format(chunk_index=r["data/chunk_index"],
                                           file_index=r["data/file_index"]) for r in kept_rows}
     keep_video = {info["video_path"].format(video_key=k, chunk_index=r[f"videos/{k}/chunk_index"],
@@ -227,47 +274,60 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
                   for r in kept_rows for k, ft in info["features"].items()
                   if ft["dtype"] == "video"}
     keep_meta = {r["_file"] for r in kept_rows}
-    rewrite = [rel for rel in sorted(keep_meta) if max(holds[rel]) >= m]
-    rewrite += [rel for rel in sorted(keep_data)
-                if (parquet_rows(root / rel) or 0) > _rows_below(root / rel, frames)]
-    move = [rel for rel in on_disk if rel not in keep_data | keep_meta | keep_video]
-    for rel in move:
-        lines.append(f"moving {rel} to the backup")
-    for rel in rewrite:
-        lines.append(f"rewriting {rel} without the rows of dropped episodes (original in the "
-                     "backup)")
+    plan.rewrite = [rel for rel in sorted(keep_meta) if max(holds[rel]) >= plan.m]
+    plan.rewrite += [rel for rel in sorted(keep_data)
+                     if (parquet_rows(root / rel) or 0) > _rows_below(root / rel, plan.frames)]
+    plan.move = [rel for rel in on_disk if rel not in keep_data | keep_meta | keep_video]
+    for rel in plan.move:
+        plan.lines.append(f"moving {rel} to the backup")
+    for rel in plan.rewrite:
+        plan.lines.append(f"rewriting {rel} without the rows of dropped episodes (original in "
+                          "the backup)")
 
-    # the small files: the last commit's bytes where it is the state kept, else rebuilt
+
+def _plan_small_files(root: Path, side: dict[str, Any] | None, info: dict[str, Any],
+                      intact: set[str], kept_rows: list[dict[str, Any]], plan: _Plan) -> None:
+    """info.json, stats.json, tasks.parquet: the last commit's bytes where it is the state
+    kept, else rebuilt."""
     commit = (side or {}).get("commit") or {}
-    same = (m == int(commit.get("total_episodes", -1))
+    same = (plan.m == int(commit.get("total_episodes", -1))
             and all(rel in intact for rel in commit_files(commit)))
-    new_small: dict[str, bytes] = {}
     if same:
-        new_small = {rel: base64.b64decode(v) for rel, v in commit["snapshot"].items()}
+        plan.new_small = {rel: base64.b64decode(v) for rel, v in commit["snapshot"].items()}
     else:
-        from lerobot.datasets.utils import serialize_dict
-
-        info = {**info, "total_episodes": m, "total_frames": frames,
-                "splits": {"train": f"0:{m}"}}
-        new_small[INFO] = json.dumps(info, indent=4, ensure_ascii=False).encode()
-        if kept_rows:
-            stats = serialize_dict(_stats_of(kept_rows))
-            new_small["meta/stats.json"] = json.dumps(stats, indent=4,
-                                                      ensure_ascii=False).encode()
-        elif (root / "meta/stats.json").exists():  # no episode: no stats (lerobot starts anew)
-            move.append("meta/stats.json")
-            lines.append("moving meta/stats.json to the backup")
-        tasks = root / "meta/tasks.parquet"
-        if parquet_rows(tasks) is None and "meta/tasks.parquet" in commit.get("snapshot", {}):
-            new_small["meta/tasks.parquet"] = base64.b64decode(
-                commit["snapshot"]["meta/tasks.parquet"])
-    for rel, data in new_small.items():
+        plan.new_small = _rebuilt_small_files(root, commit, info, kept_rows, plan)
+    for rel, data in plan.new_small.items():
         p = root / rel
         if not p.exists() or p.read_bytes() != data:
-            lines.append(f"writing {rel} ({m} episodes)")
-    if dry_run:
-        return RepairResult(m, frames, dropped, tuple(lines), None)
+            plan.lines.append(f"writing {rel} ({plan.m} episodes)")
 
+
+def _rebuilt_small_files(root: Path, commit: dict[str, Any], info: dict[str, Any],
+                         kept_rows: list[dict[str, Any]], plan: _Plan) -> dict[str, bytes]:
+    """info.json for the kept episodes, stats aggregated from their own, tasks.parquet from
+    the last commit where the one on disk is unreadable."""
+    from lerobot.datasets.utils import serialize_dict
+
+    m = plan.m
+    info = {**info, "total_episodes": m, "total_frames": plan.frames,
+            "splits": {"train": f"0:{m}"}}
+    new_small = {INFO: json.dumps(info, indent=4, ensure_ascii=False).encode()}
+    if kept_rows:
+        stats = serialize_dict(_stats_of(kept_rows))
+        new_small["meta/stats.json"] = json.dumps(stats, indent=4,
+                                                  ensure_ascii=False).encode()
+    elif (root / "meta/stats.json").exists():  # no episode: no stats (lerobot starts anew)
+        plan.move.append("meta/stats.json")
+        plan.lines.append("moving meta/stats.json to the backup")
+    tasks = root / "meta/tasks.parquet"
+    if parquet_rows(tasks) is None and "meta/tasks.parquet" in commit.get("snapshot", {}):
+        new_small["meta/tasks.parquet"] = base64.b64decode(
+            commit["snapshot"]["meta/tasks.parquet"])
+    return new_small
+
+
+def _backup_folder(root: Path) -> Path:
+    """A new ``<root>.repair-<UTC time>`` folder beside ``root``."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     backup = root.parent / f"{root.name}.repair-{stamp}"
     for i in range(1, 100):  # two repairs within a second: a folder each
@@ -276,46 +336,36 @@ def repair(root: str | Path, dry_run: bool = False) -> RepairResult:
             break
         except FileExistsError:
             backup = root.parent / f"{root.name}.repair-{stamp}-{i}"
-    if side_problem:  # unreadable: it goes, whole, to the backup
+    return backup
+
+
+def _apply(root: Path, plan: _Plan, backup: Path, sidecar_unreadable: bool) -> None:
+    """Back up, move, rewrite and write as planned (info.json last)."""
+    if sidecar_unreadable:  # unreadable: it goes, whole, to the backup
         (backup / SIDECAR).parent.mkdir(parents=True, exist_ok=True)
         os.replace(root / SIDECAR, backup / SIDECAR)
-    for rel in (*SNAPSHOT_FILES, SIDECAR, *rewrite):
+    for rel in (*SNAPSHOT_FILES, SIDECAR, *plan.rewrite):
         if (root / rel).exists():
             (backup / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(root / rel, backup / rel)
     if (root / STAGE).exists():
         os.replace(root / STAGE, backup / STAGE)
-    for rel in move:
+    for rel in plan.move:
         (backup / rel).parent.mkdir(parents=True, exist_ok=True)
         os.replace(root / rel, backup / rel)
-    for rel in rewrite:
+    for rel in plan.rewrite:
         if rel.startswith("meta/episodes/"):
-            _filter_parquet(root / rel, "episode_index", m)
+            _filter_parquet(root / rel, "episode_index", plan.m)
         else:
-            _filter_parquet(root / rel, "index", frames)
+            _filter_parquet(root / rel, "index", plan.frames)
     for rel in ("meta/tasks.parquet", "meta/stats.json", INFO):  # info.json last
-        if rel in new_small:
-            atomic_write_bytes(root / rel, new_small[rel])
-    for d in ("data", "meta/episodes", "videos"):  # folders the moves left empty
+        if rel in plan.new_small:
+            atomic_write_bytes(root / rel, plan.new_small[rel])
+    for d in TRACKED_DIRS:  # folders the moves left empty
         if (root / d).is_dir():
             for sub in sorted((root / d).rglob("*"), reverse=True):
                 if sub.is_dir() and not any(sub.iterdir()):
                     sub.rmdir()
-    if side is not None:
-        side["conditions"] = {k: v for k, v in side.get("conditions", {}).items()
-                              if int(k) < m}
-        side.pop("previous", None)
-        side["commit"] = {
-            "total_episodes": m, "total_frames": frames, "files": file_sizes(root),
-            "snapshot": {rel: b64((root / rel).read_bytes()) for rel in SNAPSHOT_FILES
-                         if (root / rel).exists()}}
-        atomic_write_bytes(root / SIDECAR, json.dumps(side, indent=1).encode())
-    after = inspect(root, side)
-    if after.damage:
-        raise DatasetError(f"{root}: still damaged after repair ({after.damage[0]}); the "
-                           f"files moved are in {backup}")
-    lines.append(f"backup of every file moved or replaced: {backup}")
-    return RepairResult(m, frames, dropped, tuple(lines), backup)
 
 
 def _rows_below(path: Path, limit: int) -> int:

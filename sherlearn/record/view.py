@@ -2,7 +2,8 @@
 
     lerobot's visualize_dataset (lerobot-dataset-viz: camera images, observation.state, action)
       -> on the same rerun recording, the same timelines (frame_index, timestamp):
-         |F_s| per arm [mN] with the 100 mN (AFC threshold) and 120 mN (safe limit) lines,
+         |F_s| per arm [mN] with the AFC threshold (100 mN) and safe limit (120 mN) lines
+         (``params.AFC_THRESHOLD_N``, ``params.SCLERA_LIMIT_N``),
          every other feature of the dataset (FBG forces, tool poses, safety.*) by element name
       -> lerobot's views + sherlearn's, one blueprint; saved as .rrd or shown in the viewer
 
@@ -22,9 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
+from sherlearn.params import AFC_THRESHOLD_N, SCLERA_LIMIT_N
 
-THRESHOLD_MN = 100.0  # T_s, the AFC activation threshold (DESIGN.md section 2)
-LIMIT_MN = 120.0  # the safe limit
+THRESHOLD_MN = AFC_THRESHOLD_N * 1e3  # T_s, the AFC activation threshold (DESIGN.md section 2)
+LIMIT_MN = SCLERA_LIMIT_N * 1e3  # the safe limit
 SCLERA = "sclera_force_mN"
 """Entity of the |F_s| plot: ``sclera_force_mN/right``, ``/left``, and the two lines."""
 SHOWN_BY_LEROBOT = ("observation.state", "action")
