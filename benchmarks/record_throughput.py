@@ -127,19 +127,19 @@ def peer(root: Path, frames: list[dict[str, np.ndarray]], episodes: int) -> dict
 
 def session(tmp: Path, episodes: int = 2) -> tuple[float, float]:
     """Ticks/s of ``record_session`` (wall clock, whole call) and of the bare closed loop."""
+    from sherlearn.env.factory import make_env
     from sherlearn.record import load_dataset
-    from sherlearn.record.operators import OperatorSpec, make_operator
-    from sherlearn.record.session import RecordConfig, make_env, record_session
+    from sherlearn.record.session import RecordConfig, record_session
+    from sherlearn.teleop.scripted import ScriptedSurgeon
 
     cfg = RecordConfig(root=tmp / "session", episodes=episodes, progress=False, keyboard=False,
                        log_path=tmp / "session.mcap")
     t0 = time.perf_counter()
-    record_session(cfg)
+    record_session(cfg, ScriptedSurgeon())
     rec_s = time.perf_counter() - t0
     ticks = len(load_dataset(cfg.root))
-    env = make_env(cfg)
-    op = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed,
-                                                  env.control_dt_s))
+    env = make_env(safety=cfg.safety, time_limit_s=cfg.episode_time_s)
+    op = ScriptedSurgeon()  # cfg.operator: the scripted surgeon
     t0, bare_ticks = time.perf_counter(), 0
     for seed in range(episodes):  # the seeds record_session used: cfg.seed + episode index
         obs, _ = env.reset(seed=cfg.seed + seed)

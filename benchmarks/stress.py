@@ -28,7 +28,7 @@ the largest sclera forces (true, from the physics, and as the FBG read them) and
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -144,28 +144,56 @@ def _hostile(name: str, rng: np.random.Generator, dt: float, b: Array) -> Callab
                      f"{', '.join(SCENARIOS + HOSTILE)}")
 
 
+class _Stream:
+    """One scenario as a policy: ``reset()`` (after each env reset) draws a fresh generator
+    from the shared rng, as the scenario starts over; the tick count runs on across resets."""
+
+    def __init__(self, name: str, rng: np.random.Generator, dt: float) -> None:
+        self.name, self.rng, self.dt = name, rng, dt
+        self.k = 0
+        self.gen: Callable[[int], Array] | None = None
+
+    def reset(self) -> None:
+        self.gen = scenario(self.name, self.rng, self.dt)
+
+    def __call__(self, obs: Any) -> NDArray[np.float32]:
+        assert self.gen is not None
+        a = self.gen(self.k).astype(np.float32)
+        self.k += 1
+        return a
+
+
 def _streams(env: Any, scenarios: Iterable[str], ticks_per_scenario: int, reset_every: int,
-           seed: int) -> Iterator[tuple[str, dict[str, Array], dict[str, Any]]]:
-    """Each scenario's stream through ``env.step``, the env reset (a fresh seed) every
-    ``reset_every`` ticks: yields (scenario, observation, info) per tick."""
+             seed: int, on_tick: Callable[[str, dict[str, Any]], None]) -> None:
+    """Each scenario's stream through the episode runner (``env.step``: the safety layer in
+    the loop), the env reset (a fresh seed) every ``reset_every`` ticks and stepped on past
+    the trial's end: ``on_tick(scenario, info)`` after each step (``info["next_sclera_force"]``:
+    the FBG reading after it)."""
+    from sherlearn.robot.runner import EpisodeHooks, run_episode
+
     rng = np.random.default_rng(seed)
     for name in scenarios:
-        gen = None
-        for k in range(ticks_per_scenario):
-            if k % reset_every == 0:
-                env.reset(seed=int(rng.integers(0, 2**31 - 1)))
-                gen = scenario(name, rng, env.control_dt_s)
-            assert gen is not None
-            obs, _, _, _, info = env.step(gen(k).astype(np.float32))
-            yield name, obs, info
+        stream = _Stream(name, rng, env.control_dt_s)
+        while stream.k < ticks_per_scenario:
+            budget = min(stream.k + reset_every, ticks_per_scenario)
+            hooks = EpisodeHooks(on_step=lambda info, n=name: on_tick(n, info),
+                                 should_stop=lambda s=stream, b=budget: s.k >= b,
+                                 past_end=True, trace=False)
+            run_episode(env, stream, seed=int(rng.integers(0, 2**31 - 1)), hooks=hooks)
 
 
-def _scenario_done(res: StressResult, name: str, sc_max: dict[str, float], mode: str,
-                   progress: bool) -> None:
-    res.per_scenario[name] = {f"max_{a}_mN": v for a, v in sc_max.items()}
-    if progress:
-        print(f"  {mode:8s} {name:10s} max right {sc_max['right']:.1f} mN, "
-              f"left {sc_max['left']:.1f} mN", flush=True)
+def _read_force(info: dict[str, Any], i: int) -> float:
+    """|FBG reading| of arm ``i`` (0 right, 1 left) after the step [N]."""
+    return float(np.linalg.norm(info["next_sclera_force"][2 * i:2 * i + 2]))
+
+
+def _joint_excess(sim: Any, arm: str, excess: float) -> float:
+    """The larger of ``excess`` and ``arm``'s excursion past a joint limit now."""
+    from sherlearn.params import ROBOTS
+
+    q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
+    q = sim.reading(arm).q
+    return max(excess, float(np.max(q - q_max)), float(np.max(q_min - q)))
 
 
 @dataclass
@@ -180,43 +208,63 @@ class StressResult:
     per_scenario: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
+class _StressTally:
+    """:func:`run_stress`'s per-tick bookkeeping; ``pct_over_120`` counts against
+    ``params.SCLERA_LIMIT_N`` (the field keeps the default limit's name)."""
+
+    def __init__(self, env: Any, mode: str, progress: bool) -> None:
+        self.env, self.progress = env, progress
+        self.res = StressResult(mode)
+        self.over = {"right": 0, "left": 0}
+        self.sc_max = {"right": 0.0, "left": 0.0}
+        self.last: str | None = None
+
+    def tick(self, name: str, info: dict[str, Any]) -> None:
+        from sherlearn.params import SCLERA_LIMIT_N
+
+        res = self.res
+        if name != self.last:
+            self.scenario_done()
+            self.sc_max, self.last = {"right": 0.0, "left": 0.0}, name
+        res.ticks += 1
+        for i, arm in enumerate(("right", "left")):
+            true = float(np.linalg.norm(info["true_sclera_force"][arm])) * 1e3
+            read = _read_force(info, i) * 1e3
+            res.max_true_force_mN[arm] = max(res.max_true_force_mN[arm], true)
+            res.max_read_force_mN[arm] = max(res.max_read_force_mN[arm], read)
+            self.sc_max[arm] = max(self.sc_max[arm], true)
+            self.over[arm] += true > SCLERA_LIMIT_N * 1e3
+            res.joint_excess = _joint_excess(self.env.sim, arm, res.joint_excess)
+            res.faults += int(info["safety"][arm].fault) != 0
+
+    def scenario_done(self) -> None:
+        if self.last is None:
+            return
+        sc_max, mode = self.sc_max, self.res.mode
+        self.res.per_scenario[self.last] = {f"max_{a}_mN": v for a, v in sc_max.items()}
+        if self.progress:
+            print(f"  {mode:8s} {self.last:10s} max right {sc_max['right']:.1f} mN, "
+                  f"left {sc_max['left']:.1f} mN", flush=True)
+
+    def result(self) -> StressResult:
+        self.scenario_done()
+        res = self.res
+        res.pct_over_120 = {a: 100.0 * self.over[a] / max(res.ticks, 1) for a in self.over}
+        res.joint_excess = max(res.joint_excess, 0.0)
+        return res
+
+
 def run_stress(
     mode: str, ticks_per_scenario: int, scenarios: Iterable[str] = SCENARIOS,
     reset_every: int = 1000, seed: int = 0, progress: bool = False,
 ) -> StressResult:
     """Run the scenarios through ``make_env(safety=mode)`` and collect the extremes."""
     from sherlearn.env.factory import make_env
-    from sherlearn.params import ROBOTS
 
     env = make_env(safety=mode, time_limit_s=1e9)
-    res = StressResult(mode)
-    over = {"right": 0, "left": 0}
-    q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
-    sc_max = {"right": 0.0, "left": 0.0}
-    last = None
-    for name, obs, info in _streams(env, scenarios, ticks_per_scenario, reset_every, seed):
-        if name != last:
-            if last is not None:
-                _scenario_done(res, last, sc_max, mode, progress)
-            sc_max, last = {"right": 0.0, "left": 0.0}, name
-        rep = info["safety"]
-        res.ticks += 1
-        for i, arm in enumerate(("right", "left")):
-            true = float(np.linalg.norm(info["true_sclera_force"][arm])) * 1e3
-            read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2])) * 1e3
-            res.max_true_force_mN[arm] = max(res.max_true_force_mN[arm], true)
-            res.max_read_force_mN[arm] = max(res.max_read_force_mN[arm], read)
-            sc_max[arm] = max(sc_max[arm], true)
-            over[arm] += true > 120.0
-            q = env.sim.reading(arm).q
-            res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
-                                   float(np.max(q_min - q)))
-            res.faults += int(rep[arm].fault) != 0
-    if last is not None:
-        _scenario_done(res, last, sc_max, mode, progress)
-    res.pct_over_120 = {a: 100.0 * over[a] / max(res.ticks, 1) for a in over}
-    res.joint_excess = max(res.joint_excess, 0.0)
-    return res
+    tally = _StressTally(env, mode, progress)
+    _streams(env, scenarios, ticks_per_scenario, reset_every, seed, tally.tick)
+    return tally.result()
 
 
 @dataclass
@@ -239,54 +287,71 @@ class PlantStress:
     worst: str = ""
 
 
-def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenario: int,
-                     seed: int = 0, mode: str = "barrier", reset_every: int = 1000,
-                     limit_n: float = 0.120) -> PlantStress:
-    """The named streams through ``make_env(params=params, safety=mode)``; the true
-    sclera force (physics), its FBG reading, the tip's gap to the retina and the tip force
-    (physics), each tool's insertion, joint excursions, faults and guards."""
-    from sherlearn.env.factory import make_env
-    from sherlearn.params import ROBOTS
-    from sherlearn.safety.guards import GUARD_NAMES
+class _PlantTally:
+    """:func:`run_plant_stress`'s per-tick bookkeeping (reads the simulator's truth)."""
 
-    env = make_env(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
-    sim = env.sim
-    eye = sim.params.eye
-    res = PlantStress()
-    q_min, q_max = ROBOTS["right"].q_min, ROBOTS["right"].q_max
-    worst = 0.0
-    for name, obs, info in _streams(env, scenarios, ticks_per_scenario, reset_every, seed):
+    def __init__(self, env: Any, limit_n: float) -> None:
+        self.sim, self.limit_n = env.sim, limit_n
+        self.res = PlantStress()
+        self.worst = 0.0
+
+    def tick(self, name: str, info: dict[str, Any]) -> None:
+        res, sim = self.res, self.sim
         res.ticks += 1
         centre = sim.data.xpos[sim.eye_body]
         for i, arm in enumerate(("right", "left")):
             true = float(np.linalg.norm(info["true_sclera_force"][arm]))
-            read = float(np.linalg.norm(obs["observation.sclera_force"][2 * i:2 * i + 2]))
+            read = _read_force(info, i)
             res.max_true_n[arm] = max(res.max_true_n[arm], true)
             res.max_read_n[arm] = max(res.max_read_n[arm], read)
-            res.over_true[arm] += true > limit_n
-            res.over_read[arm] += read > limit_n
-            if true > worst:
-                worst, res.worst = true, f"{name} ({arm})"
-            a = sim.arms[arm]
-            tip = sim.data.site_xpos[a.tip_site]
-            gap = eye.retina_radius_m - float(np.linalg.norm(tip - centre)) - eye.tip_radius_m
-            res.min_retina_gap_m[arm] = min(res.min_retina_gap_m[arm], gap)
-            res.max_tip_force_n[arm] = max(res.max_tip_force_n[arm],
-                                           float(np.linalg.norm(sim.tip_force_world(arm))))
-            depth = float(sim.data.qpos[a.ins_q])
-            rng_d = res.depth_range_m[arm]
-            rng_d[0], rng_d[1] = min(rng_d[0], depth), max(rng_d[1], depth)
-            q = sim.reading(arm).q
-            res.joint_excess = max(res.joint_excess, float(np.max(q - q_max)),
-                                   float(np.max(q_min - q)))
-            rep = info["safety"][arm]
-            if rep.fault:
-                res.faults[rep.fault.name] = res.faults.get(rep.fault.name, 0) + 1
-            for j, gname in enumerate(GUARD_NAMES):
-                if rep.guards >> j & 1:
-                    res.guards[gname] = res.guards.get(gname, 0) + 1
-    res.joint_excess = max(res.joint_excess, 0.0)
-    return res
+            res.over_true[arm] += true > self.limit_n
+            res.over_read[arm] += read > self.limit_n
+            if true > self.worst:
+                self.worst, res.worst = true, f"{name} ({arm})"
+            self._plant(arm, centre)
+            res.joint_excess = _joint_excess(sim, arm, res.joint_excess)
+            self._safety(info["safety"][arm])
+
+    def _plant(self, arm: str, centre: Array) -> None:
+        """The tip's gap to the retina, the tip force and the insertion (physics)."""
+        res, sim = self.res, self.sim
+        eye, a = sim.params.eye, sim.arms[arm]
+        tip = sim.data.site_xpos[a.tip_site]
+        gap = eye.retina_radius_m - float(np.linalg.norm(tip - centre)) - eye.tip_radius_m
+        res.min_retina_gap_m[arm] = min(res.min_retina_gap_m[arm], gap)
+        res.max_tip_force_n[arm] = max(res.max_tip_force_n[arm],
+                                       float(np.linalg.norm(sim.tip_force_world(arm))))
+        depth = float(sim.data.qpos[a.ins_q])
+        rng_d = res.depth_range_m[arm]
+        rng_d[0], rng_d[1] = min(rng_d[0], depth), max(rng_d[1], depth)
+
+    def _safety(self, rep: Any) -> None:
+        """Count the arm's fault and the guards that acted."""
+        from sherlearn.safety.guards import GUARD_NAMES
+
+        res = self.res
+        if rep.fault:
+            res.faults[rep.fault.name] = res.faults.get(rep.fault.name, 0) + 1
+        for j, gname in enumerate(GUARD_NAMES):
+            if rep.guards >> j & 1:
+                res.guards[gname] = res.guards.get(gname, 0) + 1
+
+
+def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenario: int,
+                     seed: int = 0, mode: str = "barrier", reset_every: int = 1000,
+                     limit_n: float | None = None) -> PlantStress:
+    """The named streams through ``make_env(params=params, safety=mode)``; the true
+    sclera force (physics), its FBG reading, the tip's gap to the retina and the tip force
+    (physics), each tool's insertion, joint excursions, faults and guards. ``limit_n``: the
+    sclera-force limit the ticks over it count against (default ``params.SCLERA_LIMIT_N``)."""
+    from sherlearn.env.factory import make_env
+    from sherlearn.params import SCLERA_LIMIT_N
+
+    env = make_env(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
+    tally = _PlantTally(env, SCLERA_LIMIT_N if limit_n is None else limit_n)
+    _streams(env, scenarios, ticks_per_scenario, reset_every, seed, tally.tick)
+    tally.res.joint_excess = max(tally.res.joint_excess, 0.0)
+    return tally.res
 
 
 def sample_plant(rng: np.random.Generator) -> tuple[object, dict[str, float]]:

@@ -48,19 +48,19 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     discarded), logged with the scene and a microscope image every STRIDE ticks; the
     simulator's truth at each logged observation kept beside."""
     from sherlearn.agents import make_agent, parse_agent
-    from sherlearn.record.session import RecordConfig, make_env
+    from sherlearn.env.factory import EnvConfig, make_env
     from sherlearn.robot.runner import iterate, make_frame
 
-    cfg = RecordConfig(root=tmp_path_factory.mktemp("fx") / "d", video=True,
-                       video_size=(48, 48), episode_time_s=0.25)
-    env = make_env(cfg)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    root = tmp_path_factory.mktemp("fx") / "d"
+    env = make_env(EnvConfig(time_limit_s=0.25, render_mode="rgb_array", height=48, width=48))
     try:
         env.render()
     except Exception as err:  # noqa: BLE001 - no EGL here
         pytest.skip(f"no offscreen rendering ({err})")
     dt = float(env.control_dt_s)
     op = make_agent(parse_agent("scripted"), seed=0, control_dt_s=dt)
-    path = cfg.root.parent / "s.mcap"
+    path = root.parent / "s.mcap"
     truth: list[dict[str, Any]] = []
     images: dict[tuple[int, int], np.ndarray] = {}
     sim = env.sim

@@ -43,6 +43,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple
     """Four episodes in three conditions: one whole scripted trial (a success), then
     short ones (failures) under other modes, postures, operators and safety modes."""
     from sherlearn.record.session import Controls, RecordConfig, record_session
+    from sherlearn.teleop.operators import make_operator
+    from sherlearn.teleop.scripted import ScriptedSurgeon
 
     root = tmp_path_factory.mktemp("edit") / "demos"
     sessions = [dict(episodes=1, seed=10),
@@ -51,8 +53,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple
                 dict(episodes=1, seed=30, posture="standing", safety="off",
                      episode_time_s=0.2, resume=True)]
     for kw in sessions:
-        record_session(RecordConfig(root=root, fps=10, progress=False, log=False, **kw),
-                       controls=Controls(keyboard=False))
+        cfg = RecordConfig(root=root, fps=10, progress=False, log=False, **kw)
+        agent = make_operator(cfg.mode, cfg.posture, seed=cfg.seed) \
+            if cfg.operator == "simulated" else ScriptedSurgeon()
+        record_session(cfg, agent, controls=Controls(keyboard=False))
     seen = _seen(root)
     assert seen == [("bmat", "sitting", "scripted", "barrier", 10, True),
                     ("bmac", "standing", "simulated", "paper", 21, False),

@@ -19,6 +19,7 @@ from sherlearn import cli  # noqa: E402
 from sherlearn.record import load_dataset  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
 from sherlearn.record.view import read_rrd_series, read_rrd_views  # noqa: E402
+from sherlearn.teleop.scripted import ScriptedSurgeon  # noqa: E402
 
 EPISODE = 1
 
@@ -27,7 +28,8 @@ EPISODE = 1
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("viz") / "demos"
     record_session(RecordConfig(root=root, episodes=2, episode_time_s=0.3, fps=50, seed=3,
-                                progress=False, log=False), controls=Controls(keyboard=False))
+                                progress=False, log=False), ScriptedSurgeon(),
+                   controls=Controls(keyboard=False))
     return root
 
 

@@ -103,11 +103,11 @@ import json, os, sys, traceback
 os.environ["HF_HUB_OFFLINE"] = "1"
 from pathlib import Path
 from sherlearn import cli
-from sherlearn.record.session import RecordConfig, make_env
+from sherlearn.env.factory import make_env
 import sherlearn.robot.runner, sherlearn.record.mcap_log, tqdm
 import lerobot.datasets.lerobot_dataset
 import numpy as np
-env = make_env(RecordConfig(root=Path("unused"), episode_time_s=0.1))
+env = make_env(time_limit_s=0.1)
 env.reset(seed=0)
 env.step(np.zeros(12, np.float32))  # the numba kernels are loaded before forking
 print("ready", flush=True)

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from sherlearn.record.session import Controls, RecordConfig, record_session
+from sherlearn.teleop.scripted import ScriptedSurgeon
 
 
 class EndAt(Controls):
@@ -32,7 +33,8 @@ def _bars(err: str, episode: int, of: int) -> list[str]:
 def test_the_bar_counts_episodes_and_closes_at_100_percent_when_one_ends_early(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     record_session(RecordConfig(root=tmp_path / "d", episodes=2, episode_time_s=60.0,
-                                progress=True, log=False, keyboard=False), controls=EndAt(80))
+                                progress=True, log=False, keyboard=False), ScriptedSurgeon(),
+                   controls=EndAt(80))
     err = capsys.readouterr().err
     for k in (1, 2):
         bars = _bars(err, k, 2)
@@ -44,6 +46,6 @@ def test_the_bar_counts_episodes_and_closes_at_100_percent_when_one_ends_early(
 def test_an_episode_at_its_time_limit_reads_its_length(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     record_session(RecordConfig(root=tmp_path / "d", episodes=1, episode_time_s=0.5,
-                                progress=True, log=False, keyboard=False))
+                                progress=True, log=False, keyboard=False), ScriptedSurgeon())
     bars = _bars(capsys.readouterr().err, 1, 1)
     assert bars and re.search(r"100%\|.*\| 0\.5/0\.5 s", bars[-1]), bars[-3:]

@@ -13,10 +13,11 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 from sherlearn import cli  # noqa: E402
+from sherlearn.agents import parse_agent, register_agent  # noqa: E402
 from sherlearn.errors import ConfigError  # noqa: E402
 from sherlearn.record import load_dataset, read_conditions  # noqa: E402
-from sherlearn.record.operators import make_operator, register_operator  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
+from sherlearn.teleop.scripted import ScriptedSurgeon  # noqa: E402
 
 REPO = "sherlearn/demos"
 
@@ -31,7 +32,7 @@ class Pusher:
         return a
 
 
-register_operator("test-pusher", lambda spec: Pusher())
+register_agent("test-pusher", lambda ctx: Pusher())
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,8 @@ def test_conditions_and_seeds(recorded: tuple[Path, Path]) -> None:
 def test_lower_fps_subsamples_every_nth_tick(tmp_path: Path) -> None:
     root = tmp_path / "d25"
     res = record_session(RecordConfig(root=root, fps=25, episode_time_s=0.5, progress=False,
-                                      keyboard=False, log_path=tmp_path / "l.mcap"))
+                                      keyboard=False, log_path=tmp_path / "l.mcap"),
+                         ScriptedSurgeon())
     assert res.saved == [0]
     ds = load_dataset(root)
     assert ds.fps == 25 and len(ds) == 13  # ticks 0, 4, ..., 48
@@ -110,8 +112,8 @@ def test_bad_fps_lists_valid_ones() -> None:
 
 
 def test_unknown_operator_lists_names() -> None:
-    with pytest.raises(ConfigError, match="unknown operator 'nobody'; choose one of: .*scripted"):
-        make_operator("nobody")
+    with pytest.raises(ConfigError, match="unknown agent 'nobody'; pass .*scripted"):
+        parse_agent("nobody")
 
 
 def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -146,7 +148,8 @@ def test_rerecord_end_early_and_stop(tmp_path: Path) -> None:
     root = tmp_path / "ctl"
     controls = Scripted({(0, 9): "rerecord", (1, 19): "early", (2, 29): "stop"})
     res = record_session(RecordConfig(root=root, episodes=5, episode_time_s=0.6,
-                                      progress=False, log=False), controls=controls)
+                                      progress=False, log=False), ScriptedSurgeon(),
+                         controls=controls)
     assert res.saved == [0, 1] and res.discarded == 1 and res.stopped
     conds = read_conditions(root)
     assert conds[0]["frames"] == 20 and conds[0]["ended_early"] and conds[0]["seed"] == 0
@@ -160,7 +163,7 @@ def test_ctrl_c_discards_only_the_current_episode(tmp_path: Path,
     cfg = RecordConfig(root=root, episodes=3, episode_time_s=0.3, progress=False,
                        log_path=tmp_path / "int.mcap")
     with pytest.raises(KeyboardInterrupt):
-        record_session(cfg, controls=Scripted({(1, 15): "ctrl-c"}))
+        record_session(cfg, ScriptedSurgeon(), controls=Scripted({(1, 15): "ctrl-c"}))
     err = capsys.readouterr().err
     assert "interrupted during episode 1: it was discarded (16 frames)" in err
     assert load_dataset(root).num_episodes == 1
@@ -171,7 +174,7 @@ def test_ctrl_c_discards_only_the_current_episode(tmp_path: Path,
                                                         ("discarded", "interrupted")]
     # resume continues with contiguous indices and seeds
     res = record_session(RecordConfig(root=root, episodes=1, episode_time_s=0.3, resume=True,
-                                      progress=False, log=False))
+                                      progress=False, log=False), ScriptedSurgeon())
     assert res.saved == [1]
     assert read_conditions(root)[1]["seed"] == 1
 
@@ -195,9 +198,6 @@ class Failing:
         return np.zeros(12, np.float32)
 
 
-register_operator("test-failing", lambda spec: Failing())
-
-
 def test_an_exception_discards_only_the_current_episode(tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str]
                                                         ) -> None:
@@ -205,7 +205,7 @@ def test_an_exception_discards_only_the_current_episode(tmp_path: Path,
     with pytest.raises(RuntimeError, match="device unplugged"):
         record_session(RecordConfig(root=root, episodes=3, episode_time_s=0.2,
                                     operator="test-failing", progress=False, log=False,
-                                    keyboard=False))
+                                    keyboard=False), Failing())
     err = capsys.readouterr().err
     assert "stopped by an error during episode 1: it was discarded (10 frames)" in err
     assert load_dataset(root).num_episodes == 1

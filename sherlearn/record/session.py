@@ -1,14 +1,18 @@
 """The record loop behind ``sherlearn record``: sessions into a dataset and a full-rate log.
 
-Per attempt at an episode::
+Per attempt at an episode, one episode of the shared runner (sherlearn.robot.runner)::
 
-    env.reset(seed) -> operator.reset()
-    every control tick (the shared loop, sherlearn.robot.runner.iterate):
-        operator(obs) -> nominal twist -> env.step (safety layer -> robot) -> frame
+    env.reset(seed) -> agent.reset() -> open the attempt (condition, log, progress bar)
+    every control tick:
+        agent(obs) -> nominal twist -> env.step (safety layer -> robot) -> frame
         frame -> MCAP log (every tick)
         frame -> dataset  (every ``stride``-th tick, stride = control rate / fps)
     end of the trial, or a control: end early (save) | re-record (discard, same seed) | stop
     save_episode(condition)  (finalize + commit: crash-safe)    -> reset phase
+
+The agent (who drives) comes from the caller: any policy ``obs -> (12,)`` nominal twist, with
+optional ``reset()`` and ``before_step(env)``; ``sherlearn record`` builds it with
+``sherlearn.agents``.
 
 Ctrl-C or an exception discards the episode being recorded (saved ones stay) and says so.
 """
@@ -18,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -28,6 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
+from sherlearn.params import CONTROL_RATE_HZ
+from sherlearn.record.controls import Controls, reset_phase
 from sherlearn.record.dataset import (
     DEFAULT_REPO_ID,
     DEFAULT_ROBOT_TYPE,
@@ -35,9 +41,11 @@ from sherlearn.record.dataset import (
     EpisodeWriter,
     dataset_features,
 )
-from sherlearn.record.operators import OperatorSpec, make_operator
+from sherlearn.robot.runner import EpisodeHooks, run_episode
+from sherlearn.safety import SafetyMode
 
-SAFETY_MODES = ("barrier", "paper", "off")
+SAFETY_MODES = SafetyMode.names()
+__all__ = ["Controls", "RecordConfig", "RecordResult", "record_session"]
 
 
 @dataclass(frozen=True)
@@ -47,11 +55,12 @@ class RecordConfig:
     Attributes:
         root: dataset folder. repo_id: its label (``LeRobotDataset(repo_id, root=...)``).
         episodes: episodes to save in this session.
-        fps: dataset frame rate; must divide the control rate (100 Hz) exactly.
+        fps: dataset frame rate; must divide the control rate (params.CONTROL_RATE_HZ)
+            exactly.
         seed: seed of dataset episode 0; episode i uses ``seed + i`` (a re-record reuses it).
         safety, mode, posture, operator: the condition, recorded with each episode
-            (operator: a name of sherlearn.record.operators, e.g. ``scripted`` or
-            ``simulated``, or ``package.module:factory``).
+            (operator: how the caller named the agent, e.g. ``scripted``; the agent registry
+            that builds it checks mode and posture).
         episode_time_s: longest episode (the trial's time limit) [s].
         reset_time_s: pause between episodes [s] (right arrow skips it).
         video: record ``observation.images.microscope`` (offscreen, MUJOCO_GL=egl).
@@ -64,7 +73,7 @@ class RecordConfig:
     root: Path
     repo_id: str = DEFAULT_REPO_ID
     episodes: int = 1
-    fps: int = 100
+    fps: int = CONTROL_RATE_HZ
     seed: int = 0
     safety: str = "barrier"
     mode: str = "bmat"
@@ -88,7 +97,6 @@ class RecordConfig:
         if self.safety not in SAFETY_MODES:
             raise ConfigError(f"unknown safety mode {self.safety!r}; choose one of: "
                               f"{', '.join(SAFETY_MODES)}")
-        OperatorSpec(self.mode, self.posture, self.seed)  # validates mode and posture
         if not (self.episode_time_s > 0 and math.isfinite(self.episode_time_s)):
             raise ConfigError(f"--episode-time-s must be positive, got {self.episode_time_s}")
         if not (self.reset_time_s >= 0 and math.isfinite(self.reset_time_s)):
@@ -112,45 +120,6 @@ class RecordConfig:
         return self.root.parent / f"{self.root.name}.logs" / f"session-{stamp}.mcap"
 
 
-class Controls:
-    """End early / re-record / stop, set by keys (lerobot's listener) or by :meth:`poll`.
-
-    Subclass and override :meth:`poll` to drive the controls from code (tests, scripts).
-    """
-
-    def __init__(self, keyboard: bool | None = None) -> None:
-        self.events = {"exit_early": False, "rerecord_episode": False, "stop_recording": False}
-        self._listener: Any = None
-        use_keys = sys.stdin.isatty() if keyboard is None else keyboard
-        if use_keys:
-            try:
-                from lerobot.utils.keyboard_input import init_keyboard_listener
-
-                self._listener, self.events = init_keyboard_listener()
-            except Exception as err:  # noqa: BLE001 - no TTY/display: run without keys
-                print(f"sherlearn record: keyboard controls unavailable ({err})",
-                      file=sys.stderr)
-
-    @property
-    def listening(self) -> bool:
-        return self._listener is not None
-
-    def poll(self, attempt: int, tick: int) -> None:
-        """Called every control tick; the default does nothing."""
-
-    def clear(self) -> None:
-        self.events["exit_early"] = False
-        self.events["rerecord_episode"] = False
-
-    def close(self) -> None:
-        if self._listener is not None:
-            try:
-                self._listener.stop()
-            except Exception:  # noqa: BLE001, S110 - best effort on exit
-                pass
-            self._listener = None
-
-
 @dataclass
 class RecordResult:
     saved: list[int] = field(default_factory=list)
@@ -164,19 +133,20 @@ class RecordResult:
 BAR_FORMAT = ("{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
               "[{elapsed}<{remaining}, {rate_noinv_fmt}{postfix}]")
 
+Agent = Callable[[dict[str, NDArray[np.float32]]], NDArray[np.floating]]
 
-def make_env(cfg: RecordConfig) -> Any:
-    """The simulated pair for ``cfg`` (unwrapped VesselFollowingEnv)."""
+
+def _make_env(cfg: RecordConfig) -> Any:
+    """The simulated pair for ``cfg`` (``sherlearn.env.factory.make_env``)."""
     if cfg.video:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-    import gymnasium as gym
+        os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+    from sherlearn.env.factory import EnvConfig, make_env
 
-    import sherlearn.env  # noqa: F401 - registers the environment
-
-    kwargs: dict[str, Any] = {"safety": cfg.safety, "time_limit_s": cfg.episode_time_s}
+    video: dict[str, Any] = {}
     if cfg.video:
-        kwargs.update(render_mode="rgb_array", height=cfg.video_size[0], width=cfg.video_size[1])
-    return gym.make("sherlearn/VesselFollowing-v0", **kwargs).unwrapped
+        video = {"render_mode": "rgb_array", "height": cfg.video_size[0],
+                 "width": cfg.video_size[1]}
+    return make_env(EnvConfig(safety=cfg.safety, time_limit_s=cfg.episode_time_s, **video))
 
 
 def _render(env: Any) -> NDArray[np.uint8]:
@@ -188,163 +158,234 @@ def _render(env: Any) -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
-def record_session(cfg: RecordConfig, controls: Controls | None = None,
-                   env: Any = None, out: Any = None) -> RecordResult:
-    """Record ``cfg.episodes`` episodes; see the module docstring for the loop."""
-    from tqdm import tqdm
+def record_session(cfg: RecordConfig, agent: Agent, env: Any = None,
+                   controls: Controls | None = None, out: Any = None) -> RecordResult:
+    """Record ``cfg.episodes`` episodes driven by ``agent``; see the module docstring.
 
-    from sherlearn.record.foxglove_msgs import scene_of
-    from sherlearn.record.mcap_log import SessionLog
-    from sherlearn.robot.runner import iterate, make_frame
-
+    Args:
+        agent: who drives: ``agent(obs) -> (12,)`` nominal twist; optional ``reset()`` (each
+            episode) and ``before_step(env)`` (writes ``env.handle_wrench`` / ``env.pedal``).
+        env: the environment (default: the simulated pair of ``cfg``).
+        controls: end early / re-record / stop (default: keys when stdin is a TTY).
+        out: where the progress lines go (default stdout).
+    """
     out = out or sys.stdout
-    env = env if env is not None else make_env(cfg)
-    dt = float(env.control_dt_s)
-    stride = cfg.stride(1.0 / dt)
-    feats = dataset_features(cfg.video, cfg.video_size)
-    if cfg.resume:
-        writer = EpisodeWriter.resume(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type, feats,
-                                      checkpoint_every=cfg.checkpoint_every)
-    else:
-        writer = EpisodeWriter.create(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type,
-                                      use_video=cfg.video, video_size=cfg.video_size,
-                                      checkpoint_every=cfg.checkpoint_every)
-    result = RecordResult(recovered=list(writer.recovered))
-    for line in writer.recovered:
-        print(f"recovered an interrupted save: {line}", file=out)
-    controls = controls or Controls(cfg.keyboard)
-    log = None
-    if cfg.log:
-        result.log_path = cfg.log_path or cfg.default_log_path()
-        log = SessionLog(result.log_path, dt, {
-            "dataset_fps": cfg.fps, "repo_id": cfg.repo_id, "robot_type": cfg.robot_type,
-            "dataset_root": str(cfg.root), "features": dataset_features()},
-            scene=scene_of(env))
-    operator = make_operator(cfg.operator, OperatorSpec(cfg.mode, cfg.posture, cfg.seed, dt))
-    before_step = getattr(operator, "before_step", None)
-    if controls.listening:
-        print("keys: right arrow = end episode (save), left arrow = re-record, esc = stop",
-              file=out)
-    in_episode = False
-    attempt = -1  # attempts this session (saved, re-recorded or interrupted)
+    session = _Session(cfg, env if env is not None else _make_env(cfg), controls, out)
     try:
-        while len(result.saved) < cfg.episodes and not controls.events["stop_recording"]:
-            index = writer.num_episodes
-            seed = cfg.seed + index
-            obs, info = env.reset(seed=seed)
-            if callable(getattr(operator, "reset", None)):
-                operator.reset()
-            task = info["task"]
-            cond = {"mode": cfg.mode, "posture": cfg.posture, "operator": cfg.operator,
-                    "seed": seed, "safety": cfg.safety, "fps": cfg.fps,
-                    "control_rate_hz": 1.0 / dt, "episode_time_s": cfg.episode_time_s,
-                    "task": task, "vessel_order": list(info["vessel_order"]),
-                    "source": "sherlearn record",
-                    "recorded_utc": datetime.now(UTC).isoformat(timespec="seconds")}
-            attempt += 1
-            if log is not None and result.log_path is not None:
-                log.start_attempt(task, cond)
-                cond["log"] = {"file": result.log_path.name, "attempt": log.attempt}
-            in_episode = True
-            image = _render(env) if cfg.video else None
-            peak = [0.0, 0.0]
-            # one bar per episode: which of this session's, and simulated seconds of its limit;
-            # an episode that ends sooner (success, a key) closes at 100 % of its own length
-            bar = tqdm(total=env.max_steps, unit="s", unit_scale=dt, bar_format=BAR_FORMAT,
-                       desc=f"episode {len(result.saved) + 1}/{cfg.episodes} (index {index}, "
-                       f"seed {seed})", leave=False, disable=not cfg.progress,
-                       mininterval=0.25)
-            tick = 0
-            clock = float(info.get("time_s", 0.0))  # the robot's clock at the observation [s]
-            for tick, (o, action, step_info) in enumerate(iterate(env, operator, obs,
-                                                                   before_step)):
-                frame: dict[str, Any] = make_frame(o, action, step_info["safety"])
-                if log:
-                    log.log_tick(frame, tick, clock, image if tick % stride == 0 else None)
-                clock = float(step_info.get("time_s", clock + dt))
-                if tick % stride == 0:
-                    if image is not None:
-                        frame[MICROSCOPE_KEY] = image
-                    writer.add_frame(frame, task)
-                if cfg.video and (tick + 1) % stride == 0:
-                    image = _render(env)
-                fs = frame["observation.sclera_force"]
-                r, l_ = math.hypot(fs[0], fs[1]) * 1e3, math.hypot(fs[2], fs[3]) * 1e3
-                peak = [max(peak[0], r), max(peak[1], l_)]
-                if tick % 10 == 9:
-                    bar.update(10)
-                    bar.set_postfix_str(f"sclera R {r:5.1f} mN  L {l_:5.1f} mN  "
-                                        f"(max {peak[0]:.0f}/{peak[1]:.0f})", refresh=False)
-                controls.poll(attempt, tick)
-                if controls.events["exit_early"]:
-                    break
-            ticks = tick + 1
-            bar.total = bar.n = ticks
-            bar.refresh()
-            bar.close()
-            if controls.events["rerecord_episode"]:
-                writer.discard_episode()
-                in_episode = False
-                writer.prepare_next()
-                if log:
-                    log.end_attempt(None, "re-record")
-                result.discarded += 1
-                print(f"episode {index}: re-recording (attempt discarded)", file=out)
-                controls.clear()
-                continue
-            ended_early = bool(controls.events["exit_early"]) and not bool(
-                step_info.get("success", False))
-            cond.update(ticks=ticks, frames=writer.frames_in_episode,
-                        success=bool(step_info.get("success", False)),
-                        ended_early=ended_early,
-                        max_sclera_force_mN={"right": round(peak[0], 2),
-                                             "left": round(peak[1], 2)})
-            saved = writer.save_episode(cond)
-            in_episode = False
-            if log:
-                log.end_attempt(saved, "ended early" if ended_early else "")
-            result.saved.append(saved)
-            print(f"episode {saved}: saved {cond['frames']} frames "
-                  f"({ticks * dt:.2f} s, success={cond['success']}, "
-                  f"max sclera force R {peak[0]:.1f} / L {peak[1]:.1f} mN)", file=out)
-            stop = controls.events["stop_recording"]
-            controls.clear()
-            if stop:
-                result.stopped = True
-                break
-            if len(result.saved) < cfg.episodes:
-                writer.prepare_next()  # reopen the dataset while the next episode starts
-            if cfg.reset_time_s > 0 and len(result.saved) < cfg.episodes:
-                _reset_phase(cfg.reset_time_s, controls, out)
+        session.run(agent)
     except BaseException as err:
+        session.abort(err)
+        raise
+    return session.finish()
+
+
+class _Session:
+    """The dataset writer, the log and the controls of one ``record_session`` call."""
+
+    def __init__(self, cfg: RecordConfig, env: Any, controls: Controls | None,
+                 out: Any) -> None:
+        self.cfg, self.env, self.out = cfg, env, out
+        self.dt = float(env.control_dt_s)
+        self.stride = cfg.stride(1.0 / self.dt)
+        self.writer = _open_writer(cfg)
+        self.result = RecordResult(recovered=list(self.writer.recovered))
+        for line in self.writer.recovered:
+            print(f"recovered an interrupted save: {line}", file=out)
+        self.controls = controls or Controls(cfg.keyboard)
+        self.log: Any = None
+        if cfg.log:
+            self.result.log_path = cfg.log_path or cfg.default_log_path()
+            self.log = _open_log(cfg, env, self.dt, self.result.log_path)
+        self.in_episode = False
+        self.attempt = -1  # attempts this session (saved, re-recorded or interrupted)
+
+    def run(self, agent: Agent) -> None:
+        """Attempts until ``cfg.episodes`` are saved or a control stops the session."""
+        cfg, controls = self.cfg, self.controls
+        before_step = getattr(agent, "before_step", None)
+        if controls.listening:
+            print("keys: right arrow = end episode (save), left arrow = re-record, esc = stop",
+                  file=self.out)
+        while len(self.result.saved) < cfg.episodes and not controls.events["stop_recording"]:
+            take = _Take(self, self.writer.num_episodes)
+            trace = run_episode(env=self.env, policy=agent, seed=take.seed,
+                                hooks=take.hooks(before_step))
+            take.close_bar(trace.steps)
+            if controls.events["rerecord_episode"]:
+                self._rerecord(take)
+                continue
+            if self._save(take, trace.steps, trace.success):
+                break
+            if len(self.result.saved) < cfg.episodes:
+                self.writer.prepare_next()  # reopen the dataset while the next episode starts
+            if cfg.reset_time_s > 0 and len(self.result.saved) < cfg.episodes:
+                reset_phase(cfg.reset_time_s, controls, self.out)
+
+    def _rerecord(self, take: _Take) -> None:
+        """Drop the attempt; the next one reuses its index and seed."""
+        self.writer.discard_episode()
+        self.in_episode = False
+        self.writer.prepare_next()
+        if self.log:
+            self.log.end_attempt(None, "re-record")
+        self.result.discarded += 1
+        print(f"episode {take.index}: re-recording (attempt discarded)", file=self.out)
+        self.controls.clear()
+
+    def _save(self, take: _Take, ticks: int, success: bool) -> bool:
+        """Save the attempt as an episode; True when a control stops the session."""
+        controls, peak = self.controls, take.peak
+        ended_early = bool(controls.events["exit_early"]) and not success
+        cond = take.cond
+        cond.update(ticks=ticks, frames=self.writer.frames_in_episode, success=success,
+                    ended_early=ended_early,
+                    max_sclera_force_mN={"right": round(peak[0], 2), "left": round(peak[1], 2)})
+        saved = self.writer.save_episode(cond)
+        self.in_episode = False
+        if self.log:
+            self.log.end_attempt(saved, "ended early" if ended_early else "")
+        self.result.saved.append(saved)
+        print(f"episode {saved}: saved {cond['frames']} frames "
+              f"({ticks * self.dt:.2f} s, success={cond['success']}, "
+              f"max sclera force R {peak[0]:.1f} / L {peak[1]:.1f} mN)", file=self.out)
+        stop = controls.events["stop_recording"]
+        controls.clear()
+        if stop:
+            self.result.stopped = True
+        return bool(stop)
+
+    def abort(self, err: BaseException) -> None:
+        """Ctrl-C or an error: keep the saved episodes, drop the one being recorded, say so."""
+        writer = self.writer
         dropped = writer.frames_in_episode
         try:
             writer.finalize()
-            if log and in_episode:
-                log.end_attempt(None, "interrupted")
+            if self.log and self.in_episode:
+                self.log.end_attempt(None, "interrupted")
         except Exception as err2:  # noqa: BLE001 - report, then re-raise the first error
             print(f"sherlearn record: while closing after the error: {err2}", file=sys.stderr)
         what = "interrupted" if isinstance(err, KeyboardInterrupt) else "stopped by an error"
-        if in_episode:
+        if self.in_episode:
             print(f"sherlearn record: {what} during episode {writer.num_episodes}: it was "
                   f"discarded ({dropped} frames); {writer.num_episodes} episode(s) are saved in "
-                  f"{cfg.root} (resume with --resume)", file=sys.stderr)
-        if log:
-            log.close()
-        controls.close()
-        raise
-    writer.finalize()
-    if log:
-        log.close()
-    controls.close()
-    result.total_episodes = writer.num_episodes
-    return result
+                  f"{self.cfg.root} (resume with --resume)", file=sys.stderr)
+        if self.log:
+            self.log.close()
+        self.controls.close()
+
+    def finish(self) -> RecordResult:
+        self.writer.finalize()
+        if self.log:
+            self.log.close()
+        self.controls.close()
+        self.result.total_episodes = self.writer.num_episodes
+        return self.result
 
 
-def _reset_phase(seconds: float, controls: Controls, out: Any) -> None:
-    print(f"reset phase: {seconds:g} s (right arrow skips)", file=out)
-    end = time.monotonic() + seconds
-    while time.monotonic() < end and not controls.events["exit_early"] \
-            and not controls.events["stop_recording"]:
-        time.sleep(0.05)
-    controls.events["exit_early"] = False
+def _open_writer(cfg: RecordConfig) -> EpisodeWriter:
+    """A new dataset at ``cfg.root``, or the one there with ``cfg.resume``."""
+    if cfg.resume:
+        feats = dataset_features(cfg.video, cfg.video_size)
+        return EpisodeWriter.resume(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type, feats,
+                                    checkpoint_every=cfg.checkpoint_every)
+    return EpisodeWriter.create(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type,
+                                use_video=cfg.video, video_size=cfg.video_size,
+                                checkpoint_every=cfg.checkpoint_every)
+
+
+def _open_log(cfg: RecordConfig, env: Any, dt: float, path: Path) -> Any:
+    """The session's full-rate MCAP log at ``path``."""
+    from sherlearn.record.foxglove_msgs import scene_of
+    from sherlearn.record.mcap_log import SessionLog
+
+    return SessionLog(path, dt, {
+        "dataset_fps": cfg.fps, "repo_id": cfg.repo_id, "robot_type": cfg.robot_type,
+        "dataset_root": str(cfg.root), "features": dataset_features()}, scene=scene_of(env))
+
+
+class _Take:
+    """One attempt at episode ``index``: the runner's hooks that log and record each tick."""
+
+    def __init__(self, session: _Session, index: int) -> None:
+        self.s, self.index = session, index
+        self.seed = session.cfg.seed + index
+        self.cond: dict[str, Any] = {}
+        self.peak = [0.0, 0.0]
+        self.tick = 0
+        self.task = ""
+        self.clock = 0.0
+        self.image: NDArray[np.uint8] | None = None
+        self.bar: Any = None
+
+    def hooks(self, before_step: Callable[[Any], None] | None) -> EpisodeHooks:
+        return EpisodeHooks(on_reset=self.on_reset, before_step=before_step,
+                            on_frame=self.on_frame,
+                            should_stop=lambda: bool(self.s.controls.events["exit_early"]),
+                            trace=False)
+
+    def on_reset(self, obs: Any, info: dict[str, Any]) -> None:
+        """Open the attempt: its condition, the log's attempt, the first image, the bar."""
+        s, cfg = self.s, self.s.cfg
+        self.task = info["task"]
+        self.cond = _condition(cfg, self.seed, s.dt, info)
+        s.attempt += 1
+        if s.log is not None and s.result.log_path is not None:
+            s.log.start_attempt(self.task, self.cond)
+            self.cond["log"] = {"file": s.result.log_path.name, "attempt": s.log.attempt}
+        s.in_episode = True
+        self.image = _render(s.env) if cfg.video else None
+        self.bar = _progress_bar(cfg, s.env, s.dt, len(s.result.saved), self.index, self.seed)
+        self.clock = float(info.get("time_s", 0.0))  # the robot's clock at the observation [s]
+
+    def on_frame(self, frame: dict[str, Any], info: dict[str, Any]) -> None:
+        """One tick: the log (every tick), the dataset (every ``stride``-th), the bar."""
+        s, tick = self.s, self.tick
+        on_stride = tick % s.stride == 0
+        if s.log:
+            s.log.log_tick(frame, tick, self.clock, self.image if on_stride else None)
+        self.clock = float(info.get("time_s", self.clock + s.dt))
+        if on_stride:
+            if self.image is not None:
+                frame[MICROSCOPE_KEY] = self.image
+            s.writer.add_frame(frame, self.task)
+        if s.cfg.video and (tick + 1) % s.stride == 0:
+            self.image = _render(s.env)
+        self._show_force(frame["observation.sclera_force"], tick)
+        s.controls.poll(s.attempt, tick)
+        self.tick += 1
+
+    def _show_force(self, fs: NDArray[np.float32], tick: int) -> None:
+        """The sclera forces (mN) and their peaks on the bar, every 10 ticks."""
+        r, l_ = math.hypot(fs[0], fs[1]) * 1e3, math.hypot(fs[2], fs[3]) * 1e3
+        peak = self.peak
+        peak[0], peak[1] = max(peak[0], r), max(peak[1], l_)
+        if tick % 10 == 9:
+            self.bar.update(10)
+            self.bar.set_postfix_str(f"sclera R {r:5.1f} mN  L {l_:5.1f} mN  "
+                                     f"(max {peak[0]:.0f}/{peak[1]:.0f})", refresh=False)
+
+    def close_bar(self, ticks: int) -> None:
+        """An episode that ended sooner (success, a key) closes at 100 % of its own length."""
+        self.bar.total = self.bar.n = ticks
+        self.bar.refresh()
+        self.bar.close()
+
+
+def _condition(cfg: RecordConfig, seed: int, dt: float, info: dict[str, Any]) -> dict[str, Any]:
+    """The episode's condition as recorded with it (the saved fields are added at the end)."""
+    return {"mode": cfg.mode, "posture": cfg.posture, "operator": cfg.operator,
+            "seed": seed, "safety": cfg.safety, "fps": cfg.fps,
+            "control_rate_hz": 1.0 / dt, "episode_time_s": cfg.episode_time_s,
+            "task": info["task"], "vessel_order": list(info["vessel_order"]),
+            "source": "sherlearn record",
+            "recorded_utc": datetime.now(UTC).isoformat(timespec="seconds")}
+
+
+def _progress_bar(cfg: RecordConfig, env: Any, dt: float, saved: int, index: int,
+                  seed: int) -> Any:
+    """One bar per episode: which of this session's, and simulated seconds of its limit."""
+    from tqdm import tqdm
+
+    return tqdm(total=env.max_steps, unit="s", unit_scale=dt, bar_format=BAR_FORMAT,
+                desc=f"episode {saved + 1}/{cfg.episodes} (index {index}, seed {seed})",
+                leave=False, disable=not cfg.progress, mininterval=0.25)

@@ -6,21 +6,22 @@
       -> viewer (teleop.viewer: microscope view, side view, keys, live sclera forces)
          or a status line on the terminal
 
-The loop keeps real time when a person drives (``realtime=True``); a simulated operator runs as
-fast as the simulation allows.
+Each trial is one episode of the shared runner (sherlearn.robot.runner.run_episode, hooks for the
+overlay, the status line and the end). It keeps real time when a person drives
+(``realtime=True``); a simulated operator runs as fast as the simulation allows.
 """
 
 from __future__ import annotations
 
 import os
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from sherlearn.robot.runner import EpisodeHooks, run_episode
 from sherlearn.teleop.devices.base import DeviceError
 
 
@@ -69,45 +70,61 @@ def run_session(env: Any, policy: Callable[[Any], Any], *, before_step: Callable
                 print_every_s: float = 1.0, out: Any = None) -> SessionResult:
     """Run trials until ``trials`` end, ``duration_s`` of sim time pass, or the viewer closes.
 
+    Each trial is one episode of the shared runner (:func:`sherlearn.robot.runner.run_episode`).
     ``viewer``: a ``teleop.viewer.TeleopViewer`` (``is_running()``, ``show(labels, values)``).
     """
     out = sys.stdout if out is None else out
     res = SessionResult()
-    dt = env.control_dt_s
     for k in range(trials):
-        obs, info = env.reset(seed=seed + k)
-        reset = getattr(policy, "reset", None)
-        if callable(reset):
-            reset()
-        print(f"trial {k + 1}/{trials} (seed {seed + k}): {info['task']}", file=out)
-        next_print, wall0 = 0.0, time.monotonic()
-        while viewer is None or viewer.is_running():
-            if before_step is not None:
-                before_step(env)
-                obs = {**obs, "observation.handle_wrench": env.handle_wrench.copy(),
-                       "observation.pedal": env.pedal.copy()}
-            obs, _, term, trunc, info = env.step(np.asarray(policy(obs)))
-            res.steps += 1
-            st = status() if status else None
-            if viewer is not None:
-                viewer.show(*status_text(info, st))
-            if info["time_s"] >= next_print:
-                next_print += print_every_s
-                left, right = status_text(info, st)
-                line = "  ".join(f"{a}: {b}" for a, b in zip(left.split("\n"),
-                                                             right.split("\n"), strict=True))
-                print(line, file=out, flush=True)
-            if realtime:
-                lag = wall0 + res.steps * dt - time.monotonic()
-                if lag > 0:
-                    time.sleep(lag)
-            if term or trunc or info["time_s"] >= duration_s:
-                break
-        row = {"seed": seed + k, "success": bool(info["success"]), "time_s": info["time_s"],
-               "pins": list(info["pins_touched"]), "retina_contacts": info["retina_contacts"]}
+        trial = _Trial(k, trials, seed + k, viewer, status, print_every_s, duration_s, out)
+        hooks = trial.hooks(before_step, env.control_dt_s if realtime else None)
+        trace = run_episode(env, policy, seed=seed + k, hooks=hooks)
+        res.steps += trace.steps
+        row = {"seed": seed + k, "success": trace.success, "time_s": trial.info["time_s"],
+               "pins": list(trace.pins_touched), "retina_contacts": trace.retina_contacts}
         res.trials.append(row)
         print(f"trial {k + 1}: {'completed' if row['success'] else 'not completed'} in "
               f"{row['time_s']:.1f} s; pins {row['pins']}", file=out, flush=True)
         if viewer is not None and not viewer.is_running():
             break
     return res
+
+
+class _Trial:
+    """One trial's hooks: the start line, the viewer overlay, the status line every
+    ``print_every_s`` of sim time, and the end (the viewer closed, ``duration_s`` passed)."""
+
+    def __init__(self, k: int, trials: int, seed: int, viewer: Any,
+                 status: Callable[[], dict[str, str]] | None, print_every_s: float,
+                 duration_s: float, out: Any) -> None:
+        self.k, self.trials, self.seed, self.out = k, trials, seed, out
+        self.viewer, self.status = viewer, status
+        self.print_every_s, self.duration_s = print_every_s, duration_s
+        self.next_print = 0.0
+        self.info: dict[str, Any] = {}
+
+    def hooks(self, before_step: Callable[[Any], None] | None,
+              pace_s: float | None) -> EpisodeHooks:
+        return EpisodeHooks(on_reset=self.on_reset, before_step=before_step,
+                            on_frame=self.on_frame, should_stop=self.should_stop, pace_s=pace_s)
+
+    def on_reset(self, obs: Any, info: dict[str, Any]) -> None:
+        self.info = info
+        print(f"trial {self.k + 1}/{self.trials} (seed {self.seed}): {info['task']}",
+              file=self.out)
+
+    def on_frame(self, frame: Any, info: dict[str, Any]) -> None:
+        self.info = info
+        st = self.status() if self.status else None
+        if self.viewer is not None:
+            self.viewer.show(*status_text(info, st))
+        if info["time_s"] >= self.next_print:
+            self.next_print += self.print_every_s
+            left, right = status_text(info, st)
+            line = "  ".join(f"{a}: {b}" for a, b in zip(left.split("\n"), right.split("\n"),
+                                                         strict=True))
+            print(line, file=self.out, flush=True)
+
+    def should_stop(self) -> bool:
+        return (self.viewer is not None and not self.viewer.is_running()) \
+            or self.info["time_s"] >= self.duration_s
