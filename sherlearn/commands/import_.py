@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sherlearn.commands._args import check_input, check_output_folder, positive_int
+from sherlearn.params import CONTROL_RATE_HZ
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -21,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--root", type=Path, help="dataset folder to create (or append to with --resume)")
     p.add_argument("--repo-id", default="sherlearn/imported", help="dataset repo id")
     p.add_argument("--fps", type=positive_int, default=None,
-                   help="dataset frame rate (default: the CSVs' measured rate, rounded; bags: 100)")
+                   help="dataset frame rate (default: the CSVs' measured rate, rounded; bags: "
+                   f"{CONTROL_RATE_HZ})")
     p.add_argument("--column-map", type=Path, default=None,
                    help="YAML/JSON column map for CSVs that are not SHER robot logs")
     p.add_argument("--topic-map", type=Path, default=None,

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sherlearn.commands._args import check_input, check_output_folder
+from sherlearn.params import SCLERA_LIMIT_N
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -13,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "report", help="tables and figures, per condition and hand, as Markdown and HTML",
         description="Group episodes by condition and write the paper's tables (mean ± SD per "
         "condition and hand, Welch's t-test p-values) and figures (bar charts of mean and max "
-        "sclera force and time over 120 mN; a force trace with the AFC's desired force). "
+        f"sclera force and time over {SCLERA_LIMIT_N * 1e3:g} mN; a force trace with the AFC's desired force). "
         "INPUTs are eval output folders (metrics.json) or LeRobot datasets (recorded, or "
         "imported from real SHER logs).",
     )

@@ -6,14 +6,16 @@ import argparse
 from pathlib import Path
 
 from sherlearn.commands._args import check_input, nonnegative_int, positive_int
+from sherlearn.params import AFC_THRESHOLD_N, SCLERA_LIMIT_N
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "view", help="lerobot's dataset viewer, with sclera forces and the safety layer",
         description="Show one episode of a dataset in rerun: lerobot-dataset-viz's own views "
-        "(camera images, observation.state, action) plus |F_s| per arm in mN with the 100 mN "
-        "threshold and 120 mN limit lines, and every other feature (FBG forces, tool poses, "
+        "(camera images, observation.state, action) plus |F_s| per arm in mN with the "
+        f"{AFC_THRESHOLD_N * 1e3:g} mN threshold and {SCLERA_LIMIT_N * 1e3:g} mN limit lines, "
+        "and every other feature (FBG forces, tool poses, "
         "safety.*). lerobot's viewer alone plots observation.state and action only. Needs "
         "rerun (pip install 'lerobot[viz]').",
     )
