@@ -169,12 +169,7 @@ def run(args: argparse.Namespace) -> int:
                            mode=who.mode, posture=who.posture)
         if who.note is not None:
             deprecated("record", *who.note)
-        import inspect  # TRANSITION: until record_session(cfg, agent, env) lands
-
-        if "agent" in inspect.signature(record_session).parameters:
-            res = record_session(cfg, agent, env=env)  # type: ignore[call-arg, arg-type, unused-ignore]
-        else:
-            res = record_session(cfg, env=env)
+        res = record_session(cfg, agent, env=env)
     finally:
         if env is not None:
             env.close()
