@@ -18,8 +18,8 @@ Session logs and the rest:
 - :mod:`sherlearn.record.mcap_log`: the full-rate MCAP session log (writer);
   :mod:`sherlearn.record.mcap_read`: its reader; :mod:`sherlearn.record.mcap_schemas`: its
   schemas; :mod:`sherlearn.record.foxglove_msgs`: Foxglove's message schemas.
-- :mod:`sherlearn.record.operators`: operator name -> policy factory (``scripted`` built in).
-- :mod:`sherlearn.record.session`: the record loop behind ``sherlearn record``.
+- :mod:`sherlearn.record.session`: the record loop behind ``sherlearn record`` (its agent comes
+  from the caller: ``sherlearn.agents``).
 - :mod:`sherlearn.record.convert`: MCAP log -> LeRobot dataset (``sherlearn convert``).
 - :mod:`sherlearn.record.view`: ``sherlearn view``.
 
