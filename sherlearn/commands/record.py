@@ -46,6 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=seed, default=0,
                    help="seed of episode 0; episode i uses seed+i (default 0)")
     add_safety_argument(p)
+    _who_arguments(p)
+    _session_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _who_arguments(p: argparse.ArgumentParser) -> None:
+    """--agent (or the older --operator), and the condition's --mode and --posture."""
     from sherlearn.teleop.operators import MODES, POSTURES
 
     p.add_argument("--mode", default=MODES[0], choices=MODES,
@@ -60,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                      help="the older spelling of --agent: scripted, simulated (the simulated "
                      "surgeon of --mode and --posture, seeded by --seed), another registered "
                      "name, or package.module:factory")
+
+
+def _session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="append to the dataset at --root (fps, features, robot type must match)")
     p.add_argument("--episode-time-s", type=positive_float, default=60.0,
@@ -80,7 +90,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--checkpoint-every", type=positive_int, default=1,
                    help="commit the dataset every N episodes (1: a kill loses only the "
                    "episode in progress; default 1)")
-    p.set_defaults(func=run)
 
 
 def _check(args: argparse.Namespace) -> None:
