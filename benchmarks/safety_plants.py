@@ -20,7 +20,10 @@ import time
 import numpy as np
 from stress import HOSTILE, SCENARIOS, run_plant_stress, sample_plant
 
+from sherlearn.params import SCLERA_LIMIT_N
+
 STREAMS = SCENARIOS + HOSTILE
+LIMIT_MN = SCLERA_LIMIT_N * 1e3
 
 
 def _row(i: int, draw: dict[str, float], r, mode: str) -> str:
@@ -52,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     per = args.ticks // len(STREAMS)
     print("| plant | mode | k port N/m | c port N s/m | orbit k / c x | bias sd mN | max true |F_s| "
-          "R / L mN | max FBG R / L mN | ticks > 120 mN true / FBG | least retina gap mm | "
+          f"R / L mN | max FBG R / L mN | ticks > {LIMIT_MN:g} mN true / FBG | least retina gap mm | "
           "max tip force mN | insertion mm | joint excess | faults (arm-ticks) |")
     print("|" + "---|" * 14)
     out, worst, over, t0 = [], 0.0, 0, time.perf_counter()
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
                 over += sum(r.over_true.values()) + sum(r.over_read.values())
     print(f"\nbarrier: {args.plants} plants x {per * len(STREAMS)} ticks in "
           f"{time.perf_counter() - t0:.0f} s; largest sclera force (true or FBG) "
-          f"{worst * 1e3:.1f} mN; ticks over 120 mN: {over}")
+          f"{worst * 1e3:.1f} mN; ticks over {LIMIT_MN:g} mN: {over}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)

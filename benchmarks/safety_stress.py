@@ -15,6 +15,10 @@ import time
 
 from stress import SCENARIOS, run_stress
 
+from sherlearn.params import SCLERA_LIMIT_N
+
+LIMIT_MN = SCLERA_LIMIT_N * 1e3
+
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -28,7 +32,7 @@ def main() -> int:
         print(f"{mode}: {r.ticks} ticks in {time.perf_counter() - t0:.0f} s; max true |F_s| "
               f"right {r.max_true_force_mN['right']:.1f} mN, left {r.max_true_force_mN['left']:.1f}"
               f" mN; max FBG reading right {r.max_read_force_mN['right']:.1f}, left "
-              f"{r.max_read_force_mN['left']:.1f} mN; % ticks over 120 mN right "
+              f"{r.max_read_force_mN['left']:.1f} mN; % ticks over {LIMIT_MN:g} mN right "
               f"{r.pct_over_120['right']:.2f}, left {r.pct_over_120['left']:.2f}; joint excess "
               f"{r.joint_excess:.2e}; arm-ticks stopped by faults {r.faults}", flush=True)
     for arm in ("right", "left"):
