@@ -246,7 +246,7 @@ class FactoryConfig(AgentConfig):
         except Exception as err:  # noqa: BLE001 - any import failure is the user's module
             raise ConfigError(f"policy {self.target!r}: cannot import module {mod_name!r} "
                               f"({type(err).__name__}: {_first_line(err)})") from None
-        factory = getattr(mod, attr, None)
+        factory: Callable[..., Any] | None = getattr(mod, attr, None)
         if not callable(factory):
             raise ConfigError(f"policy {self.target!r}: module {mod_name!r} has no callable "
                               f"{attr!r}")

@@ -71,8 +71,8 @@ def _who(args: argparse.Namespace) -> tuple[Any, tuple[str, str] | None]:
     net = {"listen": args.listen, "key_file": args.key_file, "strict": not args.lenient}
     if args.operator:
         mode, _, posture = args.operator.partition(":")
-        agent = OperatorConfig(mode, posture or "sitting", surgeon_seed=args.seed)
-        return agent, ("--operator", f"--agent {agent.spec()}")
+        surgeon = OperatorConfig(mode, posture or "sitting", surgeon_seed=args.seed)
+        return surgeon, ("--operator", f"--agent {surgeon.spec()}")
     if args.agent is None:
         return DeviceConfig(args.right, args.left, **net), None
     agent = parse_agent(args.agent)
