@@ -92,7 +92,7 @@ def _key_help(agent: Any) -> tuple[str, str]:
 
 def _check(args: argparse.Namespace, agent: Any) -> None:
     """Refuse what cannot run, before the scene loads (one line each)."""
-    from sherlearn.agents import DeviceConfig
+    from sherlearn.agents import DeviceConfig, OperatorConfig
     from sherlearn.errors import ConfigError
     from sherlearn.teleop.devices.auth import parse_listen
 
@@ -104,7 +104,7 @@ def _check(args: argparse.Namespace, agent: Any) -> None:
         if not args.headless:
             raise ConfigError("the viewer shows the simulated pair only: add --headless to "
                               f"teleoperate --robot {args.robot}")
-        if not devices:
+        if isinstance(agent, OperatorConfig):
             raise ConfigError(f"--agent {agent.spec()} (a simulated surgeon) drives the "
                               "simulated pair only")
     if devices and args.headless and "keyboard" in (agent.right, agent.left):
