@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 GOLDEN = Path(__file__).resolve().parent / "data" / "golden_frames_200.npz"
 FRAMES = 200
@@ -26,7 +27,7 @@ ROWS = np.r_[0:FRAMES:10, FRAMES - 1]
 EPISODES = ["barrier-scripted-0", "paper-bmat-0", "barrier-bmac-1"]
 
 
-def _frames(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
+def _frames(safety: str, name: str, seed: int) -> dict[str, NDArray[Any]]:
     """The first FRAMES frames, kept as benchmarks/golden_frames.py keeps them."""
     from sherlearn.env.factory import make_env
     from sherlearn.teleop.operators import make_operator
@@ -38,7 +39,7 @@ def _frames(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
     obs, _ = env.reset(seed=seed)
     if hasattr(pol, "reset"):
         pol.reset()
-    frames: dict[str, list[np.ndarray]] = {}
+    frames: dict[str, list[NDArray[Any]]] = {}
     try:
         for _ in range(FRAMES):
             if hasattr(pol, "before_step"):
