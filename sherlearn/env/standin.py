@@ -8,7 +8,7 @@ real ``roscore``, the topics and units of :mod:`sherlearn.robot.ros.config`, the
     stand-in: CommandGate per arm (gate.py): signature, freshness, order (auth.py) -> latest
       accepted twist (zero if older than command_timeout_s, as a servo drive would)
       -> the robot's own limits on its own readings: q_dot = J_SB(q)^+ V^b scaled to the joint
-         speed limits; stop when |F_s| > 120 mN and the command pushes further
+         speed limits; stop when |F_s| > params.SCLERA_LIMIT_N and the command pushes further
       -> SimPair._drive(q_dot) (the servo) -> MuJoCo -> FBG model -> publish joints, FrameEE,
          sclera and tip force; and the trial's state on the task topic (sim truth, for eval)
     the plain command topics (Vector3): listened to only to log who sends unsigned commands
@@ -28,15 +28,32 @@ from typing import Any
 
 import numpy as np
 
-from sherlearn.env.task import VesselTrial, vessel_order_text
+from sherlearn.env.factory import EnvConfig, make_backend
+from sherlearn.env.task import SimTask, VesselTrial
 from sherlearn.kinematics import SherKinematics
-from sherlearn.params import ARMS, ROBOTS, AllParams, SimParams
+from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot.ros import msgs
 from sherlearn.robot.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key, verify_json
 from sherlearn.robot.ros.config import RosPairConfig
 from sherlearn.robot.ros.gate import CommandGate, Limited, RobotLimits, subscribe_plain
 from sherlearn.robot.ros.node import ensure_node
 from sherlearn.robot.sim.pair import SimPair
+
+PUBLISHED = ("time_s", "order", "task", "target_rel_m", "is_pin", "progress", "success",
+             "returned", "left_eye", "pins_touched", "retina_contacts", "tracking_error_m",
+             "true_sclera_force", "tip_force_norm")
+"""The keys of :meth:`SimTask.report` on the task topic, after ``episode`` and ``seed``."""
+
+
+def json_safe(value: Any) -> Any:
+    """Arrays and tuples as lists, numpy scalars as Python numbers: what ``json.dumps`` takes."""
+    if isinstance(value, np.ndarray):
+        return [json_safe(v) for v in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 class StandIn:
@@ -69,8 +86,11 @@ class StandIn:
         self.last: dict[str, Limited] = {}
         self._dropped: set[tuple[str, str]] = set()
         self._key, self._reset_stamp = key, -1
-        self.sim = SimPair(AllParams(sim=SimParams(control_dt_s=cfg.control_dt_s)))
-        self.trial = VesselTrial(self.sim, self.sim.params.eye)
+        sim = make_backend(EnvConfig(robot="sim", control_dt_s=cfg.control_dt_s))
+        if not isinstance(sim, SimPair):
+            raise TypeError(f"robot='sim' gave a {type(sim).__name__}, not a SimPair")
+        self.sim = sim
+        self.sim_task = SimTask(self.sim)
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
         self._pending_reset: dict[str, Any] | None = None
         self.episode: int = 0
@@ -130,7 +150,7 @@ class StandIn:
 
     def _reset(self, seed: int | None, episode: int) -> None:
         self.sim.reset(seed=seed)
-        self.trial.reset(np.random.default_rng(seed))
+        self.sim_task.reset(np.random.default_rng(seed))
         self.seed, self.episode = seed, episode
         for gate in self.gates.values():
             gate.clear()
@@ -152,11 +172,14 @@ class StandIn:
         now = time.monotonic()
         self.last = {arm: self.command(arm, now) for arm in ARMS}
         self.sim._drive({arm: lim.qd for arm, lim in self.last.items()})  # the robot-side boundary: see the module docstring
-        truth = self.sim.truth()
-        self.trial.update(truth, self.sim.reading("right").insertion_depth)
-        self.publish(truth)
+        self.sim_task.update()
+        self.publish()
 
-    def publish(self, truth: Any) -> None:
+    @property
+    def trial(self) -> VesselTrial:
+        return self.sim_task.trial
+
+    def publish(self) -> None:
         for arm in ARMS:
             r, t, pubs = self.sim.reading(arm), self.config.topics[arm], self._pubs[arm]
             pubs["joints"].publish(msgs.make_joints(r.q, r.qd, t))
@@ -166,24 +189,14 @@ class StandIn:
             if "tip_force" in pubs:
                 pubs["tip_force"].publish(msgs.make_force(r.tip_force, t))
         if self._task_pub is not None:
-            self._task_pub.publish(msgs.msg_class("std_msgs/String")(json.dumps(self.task(truth))))
+            self._task_pub.publish(msgs.msg_class("std_msgs/String")(json.dumps(self.task())))
 
-    def task(self, truth: Any) -> dict[str, Any]:
-        """The trial's state: what VesselFollowingEnv puts in its observation and info."""
-        st, r = self.trial.state, self.sim.reading("right")
-        target_rel = self.sim.world_to_base("right", self.trial.target_world()) - r.tip_pose[:3, 3]
-        wp = self.trial.current()
-        return {
-            "episode": self.episode, "seed": self.seed, "time_s": self.sim.time_s,
-            "order": list(st.order), "task": vessel_order_text(st.order),
-            "target_rel_m": [float(v) for v in target_rel], "is_pin": float(wp.is_pin),
-            "progress": st.done_fraction, "success": st.success, "returned": st.returned,
-            "left_eye": st.left_eye, "pins_touched": list(st.pins_touched),
-            "retina_contacts": st.retina_contacts,
-            "tracking_error_m": st.tracking_error_m[-1] if st.tracking_error_m else None,
-            "true_sclera_force": [float(v) for a in ARMS for v in truth.sclera_force[a]],
-            "tip_force_norm": float(np.linalg.norm(self.sim.tip_force_world("right"))),
-        }
+    def task(self) -> dict[str, Any]:
+        """The trial's state (:meth:`SimTask.report`, JSON-safe): what VesselFollowingEnv puts
+        in its observation and info."""
+        report = self.sim_task.report()
+        return {"episode": self.episode, "seed": self.seed,
+                **{k: json_safe(report[k]) for k in PUBLISHED}}
 
     def spin(self, duration_s: float | None = None) -> int:
         """Run in real time on absolute deadlines until shutdown (or ``duration_s``).

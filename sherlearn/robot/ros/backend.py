@@ -39,11 +39,8 @@ from __future__ import annotations
 import atexit
 import json
 import math
-import signal
 import sys
-import threading
 import time
-from collections import deque
 from dataclasses import replace
 from typing import Any
 
@@ -55,9 +52,9 @@ from sherlearn.kinematics import SherKinematics
 from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import PairObservation
 from sherlearn.robot.readings import ArmReading
-from sherlearn.robot.ros import auth, msgs
+from sherlearn.robot.ros import auth, msgs, stats
 from sherlearn.robot.ros.config import ArmTopics, RosPairConfig
-from sherlearn.robot.ros.node import check_master, ensure_node, master_pid
+from sherlearn.robot.ros.node import check_master, ensure_node, exit_on_sigterm, master_pid
 from sherlearn.robot.ros.watchdog import Watchdog
 from sherlearn.safety import SafeCommand, verify
 
@@ -89,10 +86,7 @@ class RosPair:
         self._obs: PairObservation | None = None
         self._next_s: float | None = None
         self._closed = False
-        self._pub_times: deque[float] = deque(maxlen=200_000)
-        self._latency: deque[float] = deque(maxlen=200_000)
-        self.late_ticks = 0
-        self.commands_sent = 0
+        self.times = stats.CommandTimes(cfg.control_dt_s)
         self._key = key = auth.load_key(cfg.key_file or None)
         rospy = ensure_node(cfg.node_name, cfg.master_uri, cfg.connect_timeout_s)
         self._rospy = rospy
@@ -113,7 +107,7 @@ class RosPair:
                                            queue_size=1, latch=True) if cfg.reset_topic else None)
         self.watchdog.start()
         atexit.register(self.close)
-        self._install_sigterm()
+        exit_on_sigterm()  # SystemExit unwinds the loop, so close() publishes zero
         try:
             self.wait_ready(cfg.connect_timeout_s)
         except RobotConnectionError:
@@ -146,14 +140,6 @@ class RosPair:
         topic = self._signers[arm].topic
         self._pubs[arm] = rospy.Publisher(topic, msgs.msg_class(auth.SIGNED_TYPE),
                                           queue_size=10, tcp_nodelay=True)
-
-    def _install_sigterm(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
-        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-            # SystemExit unwinds the loop, so close() publishes zero; the watchdog's command
-            # timeout zeroes the robots even if the unwinding stalls.
-            signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     # rospy callbacks: store immutable tuples, stamped on this process's clock
     def _on_pose(self, msg: Any, arm: str) -> None:
@@ -290,7 +276,7 @@ class RosPair:
         if delay > 0:
             time.sleep(delay)
         elif delay < -self.control_dt_s:
-            self.late_ticks += 1
+            self.times.late_ticks += 1
             self._next_s = now
 
     def observe(self) -> PairObservation:
@@ -343,9 +329,7 @@ class RosPair:
             twists[arm] = tw
         now = self._publish_checked(twists)
         if now is not None:
-            self.commands_sent += 1
-            self._pub_times.append(now)
-            self._latency.append(now - obs.time_s)
+            self.times.sent(now, obs.time_s)
         self._raise_if_faulted()
 
     def _publish_checked(self, twists: dict[str, NDArray[np.float64]]) -> float | None:
@@ -392,37 +376,19 @@ class RosPair:
             print(f"sherlearn ros: {self.summary()}", file=sys.stderr)
 
     # ------------------------------------------------------------------ figures
+    @property
+    def commands_sent(self) -> int:
+        return self.times.commands_sent
+
+    @property
+    def late_ticks(self) -> int:
+        return self.times.late_ticks
+
     def stats(self) -> dict[str, float]:
-        """Achieved command rate and latency (within episodes: gaps > 5 periods are skipped).
-
-        ``latency_*``: from the observation a command was computed from to its publish.
-        ``watchdog_late_max_ms``: the watchdog thread's worst wake-up lateness (jitter on its
-        10 ms deadlines; the stop bound allows one period of it).
-        """
-        t = np.asarray(self._pub_times)
-        d = np.diff(t) if t.size > 1 else np.zeros(0)
-        d = d[d < 5 * self.control_dt_s]
-        lat = np.asarray(self._latency)
-
-        def pct(a: NDArray[np.float64], p: float) -> float:
-            return float(np.percentile(a, p)) if a.size else math.nan
-
-        return {
-            "commands": float(self.commands_sent),
-            "rate_hz": float(1.0 / d.mean()) if d.size else math.nan,
-            "period_p50_ms": pct(d, 50) * 1e3, "period_p99_ms": pct(d, 99) * 1e3,
-            "period_max_ms": float(d.max() * 1e3) if d.size else math.nan,
-            "latency_p50_ms": pct(lat, 50) * 1e3, "latency_p99_ms": pct(lat, 99) * 1e3,
-            "late_ticks": float(self.late_ticks),
-            "watchdog_late_max_ms": (wd.max_late_s * 1e3 if (wd := getattr(self, "watchdog", None))
-                                     else math.nan),
-        }
+        """:meth:`CommandTimes.stats <sherlearn.robot.ros.stats.CommandTimes.stats>` of the
+        commands sent, with the watchdog's worst wake-up lateness."""
+        wd = getattr(self, "watchdog", None)
+        return self.times.stats(wd.max_late_s if wd else math.nan)
 
     def summary(self) -> str:
-        s = self.stats()
-        return (f"{int(s['commands'])} commands at {s['rate_hz']:.2f} Hz (period p50 "
-                f"{s['period_p50_ms']:.2f} ms, p99 {s['period_p99_ms']:.2f} ms, max "
-                f"{s['period_max_ms']:.1f} ms), observation->command latency p50 "
-                f"{s['latency_p50_ms']:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms, "
-                f"{int(s['late_ticks'])} late ticks, watchdog woke up to "
-                f"{s['watchdog_late_max_ms']:.1f} ms late")
+        return stats.summary(self.stats())

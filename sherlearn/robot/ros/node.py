@@ -18,7 +18,9 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
+import threading
 import time
 import xmlrpc.client
 from collections.abc import Mapping
@@ -28,8 +30,6 @@ from typing import Any
 from urllib.parse import urlparse
 
 from sherlearn.errors import ConfigError, MissingDependencyError, RobotConnectionError
-
-_NODE: dict[str, str] = {}  # the node of this process: {"name": ..., "master": ...}
 
 
 def require_rospy() -> ModuleType:
@@ -87,13 +87,29 @@ def check_master(uri: str, timeout_s: float) -> int:
         time.sleep(0.05)
 
 
+def joined_master(rospy: ModuleType) -> str | None:
+    """The master this process's node joined, asked of the node itself (its XML-RPC
+    ``getMasterUri``): None before a node started, "" when the node no longer answers."""
+    if not rospy.core.is_initialized():
+        return None
+    proxy = xmlrpc.client.ServerProxy(rospy.core.get_node_uri(), transport=_TimeoutTransport(0.5))
+    try:
+        answer: Any = proxy.getMasterUri("/sherlearn_probe")
+    except (OSError, xmlrpc.client.Error):
+        return ""
+    code, _msg, uri = answer
+    return str(uri) if code == 1 else ""
+
+
 def ensure_node(name: str, master_uri: str, timeout_s: float = 5.0) -> ModuleType:
-    """Start this process's ROS node once (checking the master first); rospy afterwards."""
+    """Start this process's ROS node once (checking the master first); rospy afterwards.
+    rospy allows one node per process, and keeps it: nothing here remembers it besides."""
     rospy = require_rospy()
-    if _NODE:
-        if _NODE["master"] != master_uri:
+    joined = joined_master(rospy)
+    if joined is not None:
+        if joined and joined != master_uri:
             raise RobotConnectionError(
-                f"this process's ROS node already talks to {_NODE['master']}; one process "
+                f"this process's ROS node already talks to {joined}; one process "
                 f"cannot also join {master_uri} (rospy allows one node per process)")
         if rospy.is_shutdown():
             raise RobotConnectionError("this process's ROS node has shut down; start a new "
@@ -106,8 +122,17 @@ def ensure_node(name: str, master_uri: str, timeout_s: float = 5.0) -> ModuleTyp
         os.environ["ROS_IP"] = addr  # what rospy advertises; it would bind every interface
     _bind_only(addr)
     rospy.init_node(name, anonymous=True, disable_signals=True, disable_rosout=True)
-    _NODE.update(name=rospy.get_name(), master=master_uri, address=addr)
     return rospy
+
+
+def exit_on_sigterm() -> None:
+    """SIGTERM -> ``sys.exit(143)``, where nothing else handles it (main thread only): the
+    SystemExit unwinds a control loop through its ``finally`` (zero velocity); the watchdog's
+    command timeout zeroes the robots even if the unwinding stalls."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
 
 def _is_loopback(host: str) -> bool:
