@@ -23,7 +23,7 @@ _TICK_FIELDS = {
     "tick": {"type": "integer", "description": "control tick in the attempt"},
     "time_s": {"type": "number", "description": "episode time [s]"},
 }
-JOINT_NAMES = [f"{arm}_{j}" for arm in ("right", "left") for j in JOINTS]
+JOINT_NAMES = tuple(f"{arm}_{j}" for arm in ("right", "left") for j in JOINTS)
 LOGGED_OBSERVATION = tuple(f for f in OBSERVATION_FEATURES if getattr(f, "copy_of", None) is None)
 """Observation features written to ``/observation``: those that copy another are rebuilt."""
 
