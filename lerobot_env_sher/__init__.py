@@ -20,7 +20,7 @@ class SherEnvConfig(EnvConfig):  # type: ignore[misc]
 
     Attributes:
         safety: barrier (default), paper or off.
-        episode_length: steps before truncation (100 per second of trial).
+        episode_length: steps before truncation (``fps`` per second of trial).
         render: microscope-camera frames for lerobot-eval's videos (``MUJOCO_GL=egl``).
     """
 

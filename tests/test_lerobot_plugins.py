@@ -30,7 +30,7 @@ import lerobot_robot_sher  # noqa: E402, F401 - registers --robot.type=sher_sim 
 import lerobot_teleoperator_sher  # noqa: E402, F401 - registers --teleop.type=sher_*
 from sherlearn.errors import ConfigError, SafetyBypassError  # noqa: E402
 from sherlearn.features import state_index  # noqa: E402
-from sherlearn.lerobot_plugins.robot import (  # noqa: E402
+from sherlearn.lerobot_plugins.flat import (  # noqa: E402
     ACTION_NAMES,
     flatten,
     observation_names,
@@ -400,11 +400,11 @@ def tiny_act_checkpoint(path: Path) -> None:
     from lerobot.policies.act.modeling_act import ACTPolicy
     from lerobot.policies.factory import make_pre_post_processors
 
-    from sherlearn.lerobot_plugins.env import make_env
+    from sherlearn.lerobot_plugins.env import make_lerobot_env
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     torch.manual_seed(0)
-    env, surgeon = make_env("barrier", 300, 100, 32, 32, render=False), ScriptedSurgeon()
+    env, surgeon = make_lerobot_env("barrier", 300, 100, 32, 32, render=False), ScriptedSurgeon()
     obs, _ = env.reset(seed=0)
     rows = []
     for _ in range(300):

@@ -96,29 +96,30 @@ class StandIn:
         self.episode: int = 0
         self.seed: int | None = seed
         self.commands_received = 0
-        self._pubs: dict[str, dict[str, Any]] = {}
+        self._pubs = {arm: self._connect_arm(arm) for arm in ARMS}
         string = msgs.msg_class("std_msgs/String")
-        for arm in ARMS:
-            t = cfg.topics[arm]
-            pubs = {"joints": rospy.Publisher(t.joints, msgs.msg_class("sensor_msgs/JointState"),
-                                              queue_size=2),
-                    "sclera_force": rospy.Publisher(t.sclera_force, msgs.msg_class(t.force_type),
-                                                    queue_size=2)}
-            if t.pose:
-                pubs["pose"] = rospy.Publisher(t.pose, msgs.msg_class(t.pose_type), queue_size=2)
-            if t.tip_force:
-                pubs["tip_force"] = rospy.Publisher(t.tip_force, msgs.msg_class(t.force_type),
-                                                    queue_size=2)
-            self._pubs[arm] = pubs
-            rospy.Subscriber(self.gates[arm].topic, msgs.msg_class(SIGNED_TYPE),
-                             self._on_command, callback_args=arm, queue_size=10,
-                             tcp_nodelay=True)
-            subscribe_plain(rospy, self.gates[arm], self._log)
         self._task_pub = (rospy.Publisher(cfg.task_topic, string, queue_size=2)
                           if cfg.task_topic else None)
         if cfg.reset_topic:
             rospy.Subscriber(cfg.reset_topic, string, self._on_reset, queue_size=5)
         self._reset(seed, 0)
+
+    def _connect_arm(self, arm: str) -> dict[str, Any]:
+        """The arm's reading publishers; its signed command topic and plain ones subscribed."""
+        rospy, t = self._rospy, self.config.topics[arm]
+        pubs = {"joints": rospy.Publisher(t.joints, msgs.msg_class("sensor_msgs/JointState"),
+                                          queue_size=2),
+                "sclera_force": rospy.Publisher(t.sclera_force, msgs.msg_class(t.force_type),
+                                                queue_size=2)}
+        if t.pose:
+            pubs["pose"] = rospy.Publisher(t.pose, msgs.msg_class(t.pose_type), queue_size=2)
+        if t.tip_force:
+            pubs["tip_force"] = rospy.Publisher(t.tip_force, msgs.msg_class(t.force_type),
+                                                queue_size=2)
+        rospy.Subscriber(self.gates[arm].topic, msgs.msg_class(SIGNED_TYPE), self._on_command,
+                         callback_args=arm, queue_size=10, tcp_nodelay=True)
+        subscribe_plain(rospy, self.gates[arm], self._log)
+        return pubs
 
     # ------------------------------------------------------------------ callbacks
     def _on_command(self, msg: Any, arm: str) -> None:

@@ -25,11 +25,12 @@ from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
 from sherlearn.features import ACTION_FEATURE, ENV_STATE_KEY, OBSERVATION_FEATURES
+from sherlearn.params import CONTROL_RATE_HZ
 
 log = logging.getLogger(__name__)
 F32 = np.float32
 ENV_ID = "sherlearn/VesselFollowing-v0"
-CONTROL_HZ = 100
+CONTROL_HZ = CONTROL_RATE_HZ
 
 
 def env_key(feature_key: str) -> str:
@@ -100,26 +101,29 @@ class LerobotView(gym.Wrapper[Any, Any, Any, Any]):
         return np.zeros((h, w, 3), dtype=np.uint8)
 
 
-def make_env(safety: str, episode_length: int, fps: int, width: int, height: int,
-             render: bool) -> LerobotView:
+def make_lerobot_env(safety: str, episode_length: int, fps: int, width: int, height: int,
+                     render: bool) -> LerobotView:
+    """One trial environment as lerobot-eval reads it, built by
+    :func:`sherlearn.env.factory.make_env` (what ``gym.make(ENV_ID)`` builds, with gymnasium's
+    reset-before-step guard)."""
     if fps != CONTROL_HZ:
         raise ConfigError(f"--env.fps must be {CONTROL_HZ} (the SHER control rate), got {fps}")
     if episode_length < 1:
         raise ConfigError(f"--env.episode_length must be >= 1 step, got {episode_length}")
-    import sherlearn.env  # noqa: F401 - registers the gym id
+    from sherlearn.env.factory import EnvConfig, make_env
 
-    env = gym.make(ENV_ID, safety=safety, time_limit_s=episode_length / fps,
-                   render_mode="rgb_array" if render else None, width=width, height=height,
-                   disable_env_checker=True)
-    return LerobotView(env, episode_length)
+    env = make_env(EnvConfig(safety=safety, time_limit_s=episode_length / fps,
+                             render_mode="rgb_array" if render else None, width=width,
+                             height=height))
+    return LerobotView(gym.wrappers.OrderEnforcing(env), episode_length)
 
 
 def create_envs(cfg: Any, n_envs: int, use_async_envs: bool = False
                 ) -> dict[str, dict[int, gym.vector.VectorEnv[Any, Any, Any]]]:
     """``EnvConfig.create_envs`` for the SHER trial: {"sher": {0: VectorEnv}}."""
     def one() -> LerobotView:
-        return make_env(cfg.safety, cfg.episode_length, cfg.fps, cfg.observation_width,
-                        cfg.observation_height, cfg.render)
+        return make_lerobot_env(cfg.safety, cfg.episode_length, cfg.fps, cfg.observation_width,
+                                cfg.observation_height, cfg.render)
 
     one()  # fail here, in the caller, on a bad config
     kwargs: dict[str, Any] = {}

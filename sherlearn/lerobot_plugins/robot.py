@@ -18,7 +18,8 @@ safety layer made of it is in the next frame's ``safety.*`` entries (the decisio
 action; zero at the first frame), so the distinction between nominal and applied survives.
 
 Teleoperators that act on the observation (the scripted surgeon, the BMAT device mapping into the
-tool frame) read the robot's latest observation through :func:`latest_observation`: lerobot's
+tool frame) read the robot's latest observation through
+:func:`~sherlearn.lerobot_plugins.flat.latest_observation`: lerobot's
 loops do not hand the observation to a teleoperator.
 """
 
@@ -28,7 +29,7 @@ import logging
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from lerobot.robots import Robot
@@ -36,96 +37,25 @@ from numpy.typing import NDArray
 
 from sherlearn.env.observation import observation_dict
 from sherlearn.errors import ConfigError, RobotConnectionError
-from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, SAFETY_FEATURES, Feature
+from sherlearn.features import SAFETY_FEATURES
+from sherlearn.lerobot_plugins.flat import (
+    ACTION_NAMES,
+    F32,
+    SherObs,
+    action_vector,
+    flatten,
+    forget_observation,
+    observation_names,
+    publish_observation,
+)
 from sherlearn.params import ARMS, AllParams
 from sherlearn.robot import PairObservation, RobotBackend
 from sherlearn.safety import PairReport, SafeCommand, SafetyLayer, SafetyMode, verify
 
+if TYPE_CHECKING:
+    from sherlearn.env.task import VesselTrial
+
 log = logging.getLogger(__name__)
-F32 = np.float32
-SherObs = dict[str, NDArray[np.float32]]
-
-ACTION_NAMES: tuple[str, ...] = ACTION_FEATURE.names
-"""lerobot's action keys: right (vx, vy, vz, wx, wy, wz) then left [m/s, rad/s], body frame."""
-
-
-def _flat_names(features: tuple[Feature, ...], prefix_strip: str) -> list[tuple[str, str, int]]:
-    """(feature key, flat name, index): ``observation.state`` keeps its element names (lerobot's
-    recorder strips a ``state.`` prefix), the others are ``<feature>.<element>``; a feature that
-    is a copy of another (``observation.environment_state``) is left out: lerobot's recorder
-    folds every float into one ``observation.state`` vector, where a copy adds nothing."""
-    out = []
-    for f in features:
-        if f.copy_of is not None:
-            continue
-        short = f.key.removeprefix(prefix_strip)
-        out += [(f.key, n if short == "state" else f"{short}.{n}", i)
-                for i, n in enumerate(f.names)]
-    return out
-
-
-_OBS_NAMES = _flat_names(OBSERVATION_FEATURES, "observation.")
-_SAFETY_NAMES = _flat_names(SAFETY_FEATURES, "")
-
-
-def observation_names(with_safety: bool = True) -> tuple[str, ...]:
-    """The flat observation keys, in the order of sherlearn.features."""
-    names = [n for _, n, _ in _OBS_NAMES]
-    if with_safety:
-        names += [n for _, n, _ in _SAFETY_NAMES]
-    return tuple(names)
-
-
-def flatten(obs: SherObs, safety: dict[str, NDArray[np.float32]] | None) -> dict[str, float]:
-    """sherlearn's observation dict (+ the ``safety.*`` features) -> lerobot's flat floats."""
-    out = {name: float(obs[key][i]) for key, name, i in _OBS_NAMES}
-    if safety is not None:
-        out.update({name: float(safety[key][i]) for key, name, i in _SAFETY_NAMES})
-    return out
-
-
-def action_vector(action: Any) -> NDArray[np.float64]:
-    """lerobot's action dict -> the nominal twist (12,). Anything but exactly the 12 names with
-    numeric values gives NaN where it is wrong (all NaN for unknown names), which the safety
-    layer reports as BAD_COMMAND and brakes that arm on."""
-    vec = np.full(12, math.nan)
-    if not hasattr(action, "keys") or set(action.keys()) - set(ACTION_NAMES):
-        return vec
-    for i, name in enumerate(ACTION_NAMES):
-        try:
-            vec[i] = float(action[name])
-        except (KeyError, TypeError, ValueError):
-            vec[i] = math.nan
-    return vec
-
-
-# ---------------------------------------------------------------- the observation bus
-_LATEST: dict[str, SherObs] = {}
-_LAST_ID: list[str] = []
-
-
-def publish_observation(robot_id: str, obs: SherObs) -> None:
-    _LATEST[robot_id] = obs
-    _LAST_ID[:] = [robot_id]
-
-
-def latest_observation(robot_id: str | None = None) -> SherObs:
-    """The newest observation (sherlearn's dict) of the SHER robot ``robot_id`` in this process
-    (default: the one that observed last). Raises ConfigError when there is none."""
-    key = robot_id if robot_id is not None else (_LAST_ID[0] if _LAST_ID else None)
-    if key is None or key not in _LATEST:
-        raise ConfigError(
-            "this SHER teleoperator acts on the SHER robot's observation: run it with "
-            "--robot.type=sher_sim or sher_ros in the same command"
-            + (f" (no observation from robot id {robot_id!r}; set --teleop.robot_id to the "
-               "robot's --robot.id)" if robot_id is not None else ""))
-    return _LATEST[key]
-
-
-def forget_observation(robot_id: str) -> None:
-    _LATEST.pop(robot_id, None)
-    if _LAST_ID == [robot_id]:
-        _LAST_ID.clear()
 
 
 # ---------------------------------------------------------------- backends
@@ -133,18 +63,30 @@ class SimTrialPair:
     """The MuJoCo pair with the vessel-following trial on it: a RobotBackend with a ``task``
     (as ``RosPair`` has from the stand-in), so the observation holds the trial's target.
 
-    ``apply`` takes only a SafeCommand (``SimPair.apply`` verifies it too).
+    The trial is :class:`~sherlearn.env.task.SimTask`'s (``task`` is its report); ``apply``
+    takes only a SafeCommand (``SimPair.apply`` verifies it too).
     """
 
     def __init__(self, seed: int = 0, params: AllParams | None = None) -> None:
-        from sherlearn.env.task import VesselTrial
+        from sherlearn.env.factory import EnvConfig, make_backend
+        from sherlearn.env.task import SimTask
         from sherlearn.robot.sim.pair import SimPair
 
-        self.sim = SimPair(params)
-        self.trial = VesselTrial(self.sim, self.sim.params.eye)
+        rates = (params or AllParams()).sim
+        sim = make_backend(EnvConfig(robot="sim", params=params, physics_dt_s=rates.physics_dt_s,
+                                     control_dt_s=rates.control_dt_s,
+                                     time_limit_s=rates.episode_time_s))
+        if not isinstance(sim, SimPair):
+            raise TypeError(f"robot='sim' gave a {type(sim).__name__}, not a SimPair")
+        self.sim = sim
+        self.sim_task = SimTask(sim)
         self.rng = np.random.default_rng(seed)
         self.episodes = 0
         self.reset_episode()
+
+    @property
+    def trial(self) -> VesselTrial:
+        return self.sim_task.trial
 
     @property
     def control_dt_s(self) -> float:
@@ -155,7 +97,7 @@ class SimTrialPair:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self.sim.reset(seed=int(self.rng.integers(0, 2**31 - 1)))
-        self.trial.reset(self.rng)
+        self.sim_task.reset(self.rng)
         self.episodes += 1
 
     def observe(self) -> PairObservation:
@@ -163,21 +105,16 @@ class SimTrialPair:
 
     def apply(self, command: SafeCommand) -> None:
         self.sim.apply(verify(command))
-        self.trial.update(self.sim.truth(), self.sim.reading("right").insertion_depth)
+        self.sim_task.update()
 
     @property
     def task(self) -> dict[str, Any]:
-        st, right = self.trial.state, self.sim.reading("right")
-        target = self.sim.world_to_base("right", self.trial.target_world()) - right.tip_pose[:3, 3]
-        return {"target_rel_m": target, "is_pin": float(self.trial.current().is_pin),
-                "progress": st.done_fraction, "success": st.success, "returned": st.returned,
-                "left_eye": st.left_eye, "task": self.task_text}
+        """:meth:`SimTask.report`: the target, progress and outcome of the trial."""
+        return self.sim_task.report()
 
     @property
     def task_text(self) -> str:
-        from sherlearn.env.task import vessel_order_text
-
-        return vessel_order_text(self.trial.state.order)
+        return str(self.task["task"])
 
     def stop(self) -> None:
         self.sim.stop()
@@ -370,17 +307,3 @@ class SherRosRobot(SherRobot):
         ros = {"key_file": self.config.key_file} if self.config.key_file else None
         return make_backend(EnvConfig(robot="ros", master_uri=self.config.master_uri or None,
                                       ros=ros))
-
-
-def unflatten(flat: dict[str, Any]) -> SherObs:
-    """lerobot's flat observation (:func:`flatten`'s keys) -> sherlearn's observation dict."""
-    out: SherObs = {f.key: np.zeros(f.dim, dtype=F32) for f in OBSERVATION_FEATURES}
-    try:
-        for key, name, i in _OBS_NAMES:
-            out[key][i] = float(flat[name])
-    except KeyError as err:
-        raise ConfigError(f"not a SHER robot observation: no {err.args[0]!r}") from None
-    for f in OBSERVATION_FEATURES:  # the copies (observation.environment_state)
-        if f.copy_of is not None:
-            out[f.key] = out[f.copy_of].copy()
-    return out

@@ -3,7 +3,7 @@ input devices of :mod:`sherlearn.teleop.devices` behind the BMAT mapping.
 
 Both act on the SHER robot's observation (the scripted surgeon steers by it; the BMAT mapping
 needs the tool frames), which lerobot's loops do not pass to a teleoperator: they read the
-robot's latest one (:func:`~sherlearn.lerobot_plugins.robot.latest_observation`), or what
+robot's latest one (:func:`~sherlearn.lerobot_plugins.flat.latest_observation`), or what
 ``send_feedback`` was given::
 
     robot.get_observation() --publishes--> latest_observation(robot_id)
@@ -22,7 +22,7 @@ from lerobot.teleoperators import Teleoperator
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
-from sherlearn.lerobot_plugins.robot import ACTION_NAMES, SherObs, latest_observation, unflatten
+from sherlearn.lerobot_plugins.flat import ACTION_NAMES, SherObs, latest_observation, unflatten
 
 Operator = Callable[[SherObs], NDArray[np.floating]]
 

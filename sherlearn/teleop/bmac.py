@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
+from sherlearn.params import CONTROL_DT_S
 
 Array = NDArray[np.float64]
 
@@ -71,7 +72,7 @@ class BmacArm:
     """Admittance controller of one arm: handle wrench and pedal -> nominal twist (6,)."""
 
     config: BmacConfig = field(default_factory=BmacConfig)
-    dt_s: float = 0.01
+    dt_s: float = CONTROL_DT_S
 
     def __post_init__(self) -> None:
         if self.dt_s <= 0:

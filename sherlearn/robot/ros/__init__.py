@@ -8,8 +8,9 @@
 - :mod:`sherlearn.robot.ros.gate`: the robot side's gate (signature, then the robot's own speed and
   sclera-force limits), shared by the stand-in and a relay beside a real controller
   (``python -m sherlearn.robot.ros.gate``);
-- :mod:`sherlearn.env.standin`: the MuJoCo pair as a ROS node (``sherlearn standin``);
-- :mod:`sherlearn.robot.ros.env`: :class:`BackendEnv`, episodes on any backend for record / eval;
+- :mod:`sherlearn.env.standin` (the environment layer: it runs the sim and its task): the MuJoCo
+  pair as a ROS node (``sherlearn standin``);
+- :mod:`sherlearn.robot.ros.stats`: the command stream's rate and latency figures;
 - :mod:`sherlearn.robot.ros.node`: rospy import, master checks, the address a node binds (loopback
   unless named), a ``roscore`` launcher.
 

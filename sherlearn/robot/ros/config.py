@@ -37,6 +37,7 @@ import os
 from dataclasses import dataclass, field, replace
 
 from sherlearn.errors import ConfigError
+from sherlearn.params import CONTROL_DT_S
 
 POSE_TYPES = ("geometry_msgs/Transform", "geometry_msgs/TransformStamped",
               "geometry_msgs/Pose", "geometry_msgs/PoseStamped")
@@ -122,7 +123,7 @@ class RosPairConfig:
 
     Attributes:
         master_uri: the ROS master; default ``$ROS_MASTER_URI`` or http://127.0.0.1:11311.
-        control_dt_s: command period (100 Hz: the SHER command loop, DESIGN.md section 3).
+        control_dt_s: command period (params.CONTROL_DT_S: the SHER command loop, DESIGN.md section 3).
         stale_after_s: watchdog bound: an arm whose joints, sclera force, pose or tip force
             (the last two when their topics are set) are older than this stops the pair (zero velocity published, the episode fails). The safety layer
             itself stops an arm whose force is 50 ms old; this bound is the last line.
@@ -143,7 +144,7 @@ class RosPairConfig:
     """
 
     master_uri: str = ""
-    control_dt_s: float = 0.01
+    control_dt_s: float = CONTROL_DT_S
     stale_after_s: float = field(default_factory=lambda: _env_s("STALE_AFTER_S", 0.10))
     master_timeout_s: float = field(default_factory=lambda: _env_s("MASTER_TIMEOUT_S", 0.5))
     connect_timeout_s: float = 5.0
