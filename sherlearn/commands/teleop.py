@@ -112,7 +112,7 @@ def _check(args: argparse.Namespace, agent: Any) -> None:
                           "or choose --right/--left network, spacemouse, gamepad or phantom")
 
 
-def _drive(args: argparse.Namespace, agent_config: Any, env: Any) -> dict[str, Any]:
+def _teleoperate(args: argparse.Namespace, agent_config: Any, env: Any) -> dict[str, Any]:
     """The agent and how the session runs it: before_step, realtime, status, keyboard."""
     from sherlearn.agents import DeviceConfig, make_agent
 
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     env = make_env(robot=args.robot, safety=args.safety, master_uri=args.master_uri)
     drive: dict[str, Any] = {"policy": None}
     try:
-        drive = _drive(args, agent, env)
+        drive = _teleoperate(args, agent, env)
         if args.headless:
             _session(args, env, drive)
             return 0

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from sherlearn.errors import ConfigError
 
@@ -64,6 +63,8 @@ class Tremor:
         self.config = config
         self.dt = dt_s
         self.rng = rng
+        from scipy import signal  # scipy costs ~1 s to import: only when a tremor is made
+
         self.sos = signal.butter(config.order, config.band_hz, btype="bandpass", fs=fs,
                                  output="sos")
         impulse = np.zeros(int(20 * fs))
@@ -77,6 +78,8 @@ class Tremor:
     def sample(self, n: int) -> Array:
         """The next ``n`` displacements, shape (n, 3) [m]."""
         x = self.rng.standard_normal((n, 3))
+        from scipy import signal
+
         y, self._zi = signal.sosfilt(self.sos, x, axis=0, zi=self._zi)
         out: Array = np.asarray(y * self._scale, dtype=float)
         return out
