@@ -73,7 +73,7 @@ def make_backend(config: EnvConfig) -> RobotBackend:
 
         plant = config.params or AllParams()
         rates = SimParams(config.physics_dt_s, config.control_dt_s, config.time_limit_s)
-        return SimPair(AllParams(plant.eye, plant.sensors, rates))
+        return SimPair(replace(plant, sim=rates))
     from sherlearn.robot.ros.backend import RosPair
 
     kw = {k: v for k, v in (config.ros or {}).items() if v is not None}
