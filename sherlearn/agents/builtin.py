@@ -1,4 +1,4 @@
-"""The built-in agents: scripted surgeon, random, simulated operators, input devices,
+"""The built-in agents: scripted surgeon, scripted expert, random, simulated operators, input devices,
 checkpoints and ``package.module:factory`` plug-ins (registered in this order)."""
 
 from __future__ import annotations
@@ -48,6 +48,20 @@ class ScriptedConfig(AgentConfig):
         from sherlearn.teleop.scripted import ScriptedSurgeon
 
         return ScriptedSurgeon()
+
+
+@AgentConfig.register_subclass("expert")
+@dataclass(frozen=True)
+class ExpertConfig(AgentConfig):
+    """The scripted expert (sherlearn.teleop.expert): smooth, band-limited, human-range
+    forces, the left hand turning the eye; deterministic, no seed."""
+
+    usage = "expert"
+
+    def build(self, ctx: AgentContext) -> Any:
+        from sherlearn.teleop.expert import ScriptedExpert
+
+        return ScriptedExpert(control_dt_s=ctx.control_dt_s)
 
 
 @AgentConfig.register_subclass("random")
