@@ -50,20 +50,6 @@ class ScriptedConfig(AgentConfig):
         return ScriptedSurgeon()
 
 
-@AgentConfig.register_subclass("expert")
-@dataclass(frozen=True)
-class ExpertConfig(AgentConfig):
-    """The scripted expert (sherlearn.teleop.expert): smooth, band-limited, human-range
-    forces, the left hand turning the eye; deterministic, no seed."""
-
-    usage = "expert"
-
-    def build(self, ctx: AgentContext) -> Any:
-        from sherlearn.teleop.expert import ScriptedExpert
-
-        return ScriptedExpert(control_dt_s=ctx.control_dt_s)
-
-
 @AgentConfig.register_subclass("random")
 @dataclass(frozen=True)
 class RandomConfig(AgentConfig):
@@ -278,6 +264,20 @@ class FactoryConfig(AgentConfig):
             raise ConfigError(f"policy {self.target!r}: {attr}() must return a callable "
                               "observation -> 12-vector")
         return policy
+
+
+@AgentConfig.register_subclass("expert")
+@dataclass(frozen=True)
+class ExpertConfig(AgentConfig):
+    """The scripted expert (sherlearn.teleop.expert): smooth, band-limited, human-range
+    forces, the left hand turning the eye; deterministic, no seed."""
+
+    usage = "expert"
+
+    def build(self, ctx: AgentContext) -> Any:
+        from sherlearn.teleop.expert import ScriptedExpert
+
+        return ScriptedExpert(control_dt_s=ctx.control_dt_s)
 
 
 def register_agent(name: str, factory: Callable[[AgentContext], Any],
