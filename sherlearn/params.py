@@ -8,7 +8,7 @@ DESIGN.md section 3: [V] read in a source, [I] inferred from a source, [E] an es
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -183,8 +183,108 @@ AFC_THRESHOLD_N = 0.100
 """[V] T_s, the AFC activation threshold (paper Section IV-A)."""
 
 
+G_FORCE_N = 9.80665e-3
+"""One gram-force [N] (Simonsz's unit)."""
+ORBIT_LEVER_M = 0.012
+"""[I] lever of Simonsz's force on the globe: the eye's radius (the force is applied tangentially
+at the muscle insertion on the globe's surface, so torque = force x radius)."""
+ORBIT_STIFFNESS_G_PER_DEG = 0.89
+"""[V] passive horizontal orbit stiffness, mid-range of 0.52-1.26 g/deg (Simonsz 1986, patients
+under general anaesthesia: the surgical case, no active muscle tone)."""
+ORBIT_BANDWIDTH_HZ = 1.0
+"""[V] the orbit's mechanical bandwidth, ~1 Hz, heavily overdamped (Robinson 1964)."""
+SURGICAL_ORBIT_STIFFNESS_NM_PER_RAD = (
+    ORBIT_STIFFNESS_G_PER_DEG * G_FORCE_N * math.degrees(1.0) * ORBIT_LEVER_M)
+"""[I] 0.89 g/deg x 9.81e-3 N/g x 57.3 deg/rad x 12 mm = 6.0e-3 N m/rad (range 3.5e-3 to
+8.5e-3; v0's 0.014 is 1.7-4x stiffer). Tangential stiffness at a port: K / r^2 = 42 N/m."""
+SURGICAL_ORBIT_DAMPING_NMS_PER_RAD = (
+    SURGICAL_ORBIT_STIFFNESS_NM_PER_RAD / (2.0 * math.pi * ORBIT_BANDWIDTH_HZ))
+"""[I] first-order orbit: corner frequency K / (2 pi B) = 1 Hz -> B = 9.5e-4 N m s/rad, time
+constant B / K = 0.16 s (v0: 0.029 s, 5.5 Hz). With the eye's 5.3e-7 kg m^2 the damping ratio
+is ~8 (heavily overdamped, as Robinson found); the inertia adds no visible second pole."""
+
+
+@dataclass(frozen=True)
+class PortParams:
+    """The sclerotomy port (sclera + 25 Ga trocar cannula) as one tool's shaft sees it.
+
+    ``model="linear"`` is v0: a linear spring-damper of ``EyeParams.port_stiffness_npm`` and
+    ``port_damping_nspm`` on the two lateral slides, frictionless along the shaft; the other
+    fields are then unused. ``model="surgical"`` (``AllParams.surgical()``) is, per tool, with x
+    the (2,) lateral offset of the shaft from the port in {B} and d the insertion depth::
+
+        k(d)  = stiffness_base_npm + stiffness_per_depth_npm_per_m * d
+        F_el  = -k(d) x (1 + (|x| / stiffening_length_m)^2)       (stiffening, radial)
+        F_ve  : Maxwell branch, dF_ve = -relax_ratio k(d) dx - F_ve dt / relax_tau_s
+        F     = F_el + F_ve - damping_nspm x_dot                   (what the FBG reads)
+        axial : Dahl friction on the insertion slide, dz = ds (1 - sign(ds) z / presliding_m),
+                F_ax = -shaft_friction_n z / presliding_m (a plateau, stick at reversals)
+
+    Key figures (the SimPair, measured by tests/test_port_model.py): secant stiffness at 12 mm
+    depth 104 N/m x (1 + (x/1.5 mm)^2): 104 mN at 1 mm -> 1.44x, 2.78x at 2 mm; at the same
+    offset the static force grows 5x from 4 to 24 mm depth (k 40 -> 200 N/m); a fast step sees
+    1.5x the slow stiffness, relaxing with 0.3 s; the shaft slides at 30 mN of axial friction and
+    sticks at reversals (presliding 0.1 mm).
+    The FBG (sclerotomy force) reads the lateral force only: the axial friction reaches it
+    through the eye's rotation, never directly.
+    """
+
+    model: str = "linear"
+    """"linear" (v0) or "surgical"."""
+    stiffness_base_npm: float = 8.0
+    """[E] lateral stiffness of the sclera/cannula with the tip at the port (d = 0)."""
+    stiffness_per_depth_npm_per_m: float = 8000.0
+    """[E] lateral stiffness added per metre of shaft inside the eye: the cannula is levered by
+    the shaft in it and the tissue around a deeper trocar is loaded over a longer length. Sized,
+    not fitted: k(12 mm) = 104 N/m (v0's calibrated 100 N/m at v0's home depth) and k(24 mm) /
+    k(4 mm) = 5, about half (in log) of the 9x the real log shows in sclera force from 4-8 mm to
+    20-28 mm (15 vs 122-142 mN, smoothed001.csv); the rest is left to the operator's geometry
+    (pivot error grows with the lever). To be refitted against the logs (issue 15, calibrate)."""
+    stiffening_length_m: float = 1.5e-3
+    """[E] offset at which the stiffness doubles: sclera and cannula hub stiffen (J-shaped
+    stress-strain of sclera, e.g. Eilaghi 2010); 1.5 mm puts the doubling inside the 0.5-3 mm
+    pivot errors the force range 100-350 mN implies."""
+    damping_nspm: float = 0.5
+    """[E] lateral viscous damping (native MuJoCo dof damping, as v0)."""
+    relax_ratio: float = 0.5
+    """[E] viscoelastic (Maxwell) branch stiffness / k(d): a fast move sees 1.5 k(d)."""
+    relax_tau_s: float = 0.3
+    """[E] relaxation time of the Maxwell branch (soft-tissue stress relaxation, 0.1-10 s)."""
+    shaft_friction_n: float = 0.03
+    """[I] Coulomb (sliding) friction of the shaft in a valved 25 Ga cannula: laparoscopic
+    trocars show 0.25-3 N with 0.2-2.5 N stick-slip at reversals (van den Dobbelsteen 2007) on
+    5-12 mm seals; scaled by the seal circumference (0.5 mm vs 5-12 mm) -> ~10-150 mN; 30 mN
+    [E]."""
+    presliding_m: float = 1e-4
+    """[E] Dahl presliding length: after a reversal the shaft carries the sclera and valve with
+    it (stick) and the friction swings across over ~2x this travel before it slides again;
+    0.1 mm of tissue/valve compliance, ~0.1-0.2 s of stick at 1 mm/s."""
+
+    def __post_init__(self) -> None:
+        if self.model not in ("linear", "surgical"):
+            raise ValueError(f"PortParams.model must be 'linear' or 'surgical', not {self.model!r}")
+
+    def stiffness_npm(self, depth_m: float) -> float:
+        """k(d): the small-offset, slow lateral stiffness at insertion depth ``depth_m``."""
+        return self.stiffness_base_npm + self.stiffness_per_depth_npm_per_m * max(depth_m, 0.0)
+
+    def static_force_n(self, offset_m: float, depth_m: float) -> float:
+        """|F_el| of the surgical port at a radial offset (the formula the tests check)."""
+        s = offset_m / self.stiffening_length_m
+        return self.stiffness_npm(depth_m) * offset_m * (1.0 + s * s)
+
+
 @dataclass(frozen=True)
 class AllParams:
     eye: EyeParams = field(default_factory=EyeParams)
     sensors: SensorParams = field(default_factory=SensorParams)
     sim: SimParams = field(default_factory=SimParams)
+    port: PortParams = field(default_factory=PortParams)
+
+    @classmethod
+    def surgical(cls) -> AllParams:
+        """The v1 plant: the surgical port (PortParams) and the literature's orbit (Simonsz
+        1986 stiffness, Robinson 1964 bandwidth). ``AllParams()`` stays the v0 plant."""
+        eye = replace(EyeParams(), orbital_stiffness_nm_per_rad=SURGICAL_ORBIT_STIFFNESS_NM_PER_RAD,
+                      orbital_damping_nms_per_rad=SURGICAL_ORBIT_DAMPING_NMS_PER_RAD)
+        return cls(eye=eye, port=PortParams(model="surgical"))

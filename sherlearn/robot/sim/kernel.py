@@ -5,7 +5,10 @@ Two calls per control tick, on MuJoCo's own ``mjData`` arrays (no copies):
 - :func:`contacts`: the retina and pin penetration springs of ``SimPair`` (see the module
   docstring of :mod:`sherlearn.robot.sim.pair`), written to ``xfrc_applied`` for the next tick;
 - :func:`tool_frames` and :func:`fbg`: the tool-tip pose in each robot's base frame and the FBG
-  measurement model (bias, averaged noise, resolution).
+  measurement model (bias, averaged noise, resolution);
+- :func:`port_forces` (surgical plant only, once per physics step): the stiffening,
+  depth-dependent, viscoelastic lateral force of each port and the shaft's Dahl friction
+  (``PortParams``), in ``qfrc_applied``.
 
 They were ~60 small numpy calls per tick in Python, more time than ten physics steps' worth of
 their own arithmetic; ``tests/test_sim_kernel.py`` pins them to the plain numpy formulas.
@@ -69,6 +72,37 @@ def contacts(site_xpos: Array, xipos: Array, xfrc: Array, tip_sites: IntArray,
             tz -= px * fy - py * fx
     xfrc[eye_body, 3], xfrc[eye_body, 4], xfrc[eye_body, 5] = tx, ty, tz
     return retina_pen
+
+
+@numba.njit(cache=True)
+def port_forces(qpos: Array, qfrc_applied: Array, port_q: IntArray, port_d: IntArray,
+                ins_q: IntArray, ins_d: IntArray, k: Array, state: Array, force: Array) -> None:
+    """The surgical port's forces for the next physics step (``PortParams``), per arm: the
+    lateral elastic + viscoelastic force on the two lateral slides and the Dahl friction on the
+    insertion slide, written to qfrc_applied and to ``force`` (n_arms, 3: lateral x, y, axial).
+
+    ``k`` = (k_base, k_depth, x_s, relax_ratio, exp(-dt / tau), friction, presliding length);
+    ``state`` (n_arms, 6) = previous lateral x, y, Maxwell force x, y, previous depth, Dahl
+    deflection. Damping is MuJoCo's own (dof_damping)."""
+    for arm in range(port_q.shape[0]):
+        q0 = port_q[arm]
+        x0, x1, s = qpos[q0], qpos[q0 + 1], qpos[ins_q[arm]]
+        kd = k[0] + k[1] * max(s, 0.0)
+        r2 = (x0 * x0 + x1 * x1) / (k[2] * k[2])
+        km = k[3] * kd
+        state[arm, 2] = k[4] * state[arm, 2] - km * (x0 - state[arm, 0])
+        state[arm, 3] = k[4] * state[arm, 3] - km * (x1 - state[arm, 1])
+        state[arm, 0], state[arm, 1] = x0, x1
+        ds = s - state[arm, 4]  # Dahl: dz = ds (1 - sign(ds) z / z_max), |z| <= z_max
+        z = state[arm, 5] + ds - abs(ds) * state[arm, 5] / k[6]
+        z = min(max(z, -k[6]), k[6])
+        state[arm, 4], state[arm, 5] = s, z
+        force[arm, 0] = -kd * x0 * (1.0 + r2) + state[arm, 2]
+        force[arm, 1] = -kd * x1 * (1.0 + r2) + state[arm, 3]
+        force[arm, 2] = -k[5] * z / k[6]
+        qfrc_applied[port_d[arm]] = force[arm, 0]
+        qfrc_applied[port_d[arm] + 1] = force[arm, 1]
+        qfrc_applied[ins_d[arm]] = force[arm, 2]
 
 
 @numba.njit(cache=True)

@@ -12,6 +12,13 @@ force the tool applies to the sclera, in {B}, is the lateral slides' passive for
 ports sit on one eye hinged in the orbit, pushing with one tool turns the eye and changes the
 other tool's sclera force: the coupling of the paper, with no registration between the robots.
 
+The surgical plant (``AllParams.surgical()``, ``PortParams.model == "surgical"``) replaces the
+lateral springs by :func:`sherlearn.robot.sim.kernel.port_forces` (stiffening with the offset,
+stiffer with depth, a viscoelastic branch), applied in ``qfrc_applied`` before each physics step
+(the substeps then run one ``mj_step`` at a time), keeps MuJoCo's damping on the slides and adds
+Dahl friction (a Coulomb plateau reached over a presliding length) on the insertion slide. The sclera force is then the slides'
+passive (damping) plus applied force: the total lateral force, as the FBG reads it.
+
 The retina (a sphere of radius ``EyeParams.retina_radius_m``) and the pins are analytic contacts:
 a penetration spring whose force is applied to the tool and, opposite, to the eye, held over a
 control tick.
@@ -67,6 +74,7 @@ class _Arm:
         self.d0 = int(self.dadr[0])
         ins, px, py = (m.joint(f"{arm}/{n}").id for n in ("insertion", "port_x", "port_y"))
         self.ins_q = int(m.jnt_qposadr[ins])
+        self.ins_d = int(m.jnt_dofadr[ins])
         self.port_q = int(m.jnt_qposadr[px])
         self.port_d = int(m.jnt_dofadr[px])
         assert m.jnt_qposadr[py] == self.port_q + 1
@@ -120,6 +128,20 @@ class SimPair:
         self.time_s = 0.0
         self._renderer: mujoco.Renderer | None = None
         self._renderer_size = (0, 0)
+        self._surgical = self.params.port.model == "surgical"
+        arms = [self.arms[a] for a in ARMS]
+        self._port_qs = np.array([a.port_q for a in arms], dtype=np.intp)
+        self._port_ds = np.array([a.port_d for a in arms], dtype=np.intp)
+        self._ins_qs = np.array([a.ins_q for a in arms], dtype=np.intp)
+        self._ins_ds = np.array([a.ins_d for a in arms], dtype=np.intp)
+        self._port_state = np.zeros((len(ARMS), 6))  # see kernel.port_forces
+        self._port_force = np.zeros((len(ARMS), 3))
+        p = self.params.port
+        self._port_k = np.array([p.stiffness_base_npm, p.stiffness_per_depth_npm_per_m,
+                                 p.stiffening_length_m, p.relax_ratio,
+                                 math.exp(-self.model.opt.timestep / p.relax_tau_s),
+                                 p.shaft_friction_n, p.presliding_m])
+        self._sclera = np.zeros(2 * len(ARMS))  # surgical: lateral force per arm, ARMS order
         self.reset()
 
     def _apply_params(self) -> None:
@@ -130,10 +152,13 @@ class SimPair:
                 for suffix in ("", "_ff"):
                     a = m.actuator(f"{arm}/{name}{suffix}").id
                     m.actuator_ctrlrange[a] = (-rp.qd_max[j], rp.qd_max[j])
+            port = self.params.port
+            surgical = port.model == "surgical"
             for name in ("port_x", "port_y"):
                 j = m.joint(f"{arm}/{name}").id
-                m.jnt_stiffness[j] = eye.port_stiffness_npm
-                m.dof_damping[m.jnt_dofadr[j]] = eye.port_damping_nspm
+                m.jnt_stiffness[j] = 0.0 if surgical else eye.port_stiffness_npm
+                m.dof_damping[m.jnt_dofadr[j]] = (port.damping_nspm if surgical
+                                                  else eye.port_damping_nspm)
         for name in ("eye_rx", "eye_ry", "eye_rz"):
             j = m.joint(name).id
             m.jnt_stiffness[j] = eye.orbital_stiffness_nm_per_rad
@@ -161,6 +186,11 @@ class SimPair:
             d.qpos[a.ins_q] = -port_b[2]
             d.qpos[a.port_q : a.port_q + 2] = port_b[:2]
         mujoco.mj_forward(m, d)
+        if self._surgical:
+            self._port_state[:] = [[d.qpos[a.port_q], d.qpos[a.port_q + 1], 0.0, 0.0,
+                                    d.qpos[a.ins_q], 0.0] for a in self.arms.values()]
+            self._port_step()
+            self._sclera_update()
         sp = self.params.sensors
         for arm in ARMS:
             self._bias[arm] = np.asarray(self.rng.normal(0.0, sp.bias_sd_n, 5), dtype=float)
@@ -184,10 +214,29 @@ class SimPair:
             v = qd[arm]
             d.ctrl[a.act] = v
             d.ctrl[a.act_ff] = v
-        mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
+        if self._surgical:
+            for _ in range(self.params.sim.substeps):
+                self._port_step()
+                mujoco.mj_step(m, d)
+            self._sclera_update()
+        else:
+            mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
         self.time_s += self.params.sim.control_dt_s
         self._contacts()
         self._read_sensors()
+
+    def _port_step(self) -> None:
+        """Surgical port: lateral and shaft-friction forces for the next physics step."""
+        d = self.data
+        kernel.port_forces(d.qpos, d.qfrc_applied, self._port_qs, self._port_ds, self._ins_qs,
+                           self._ins_ds, self._port_k, self._port_state, self._port_force)
+
+    def _sclera_update(self) -> None:
+        """Surgical port: total lateral force of the last step (damping + applied), per arm."""
+        d = self.data
+        for i, a in enumerate(self.arms.values()):
+            self._sclera[2 * i : 2 * i + 2] = (d.qfrc_passive[a.port_d : a.port_d + 2]
+                                               + self._port_force[i, :2])
 
     # ------------------------------------------------------------------ contact model
     def _contacts(self) -> None:
@@ -203,6 +252,9 @@ class SimPair:
     # ------------------------------------------------------------------ sensors
     def true_sclera_force(self, arm: str) -> Array:
         """(2,) force the tool applies to the sclera, in {B} [N] (no sensor model)."""
+        if self._surgical:
+            i = 2 * ARMS.index(arm)
+            return np.array(self._sclera[i : i + 2], dtype=float)
         a = self.arms[arm]
         return np.array(self.data.qfrc_passive[a.port_d : a.port_d + 2], dtype=float)
 
@@ -230,7 +282,8 @@ class SimPair:
             q = d.qpos[a.qadr]
             qd = d.qvel[a.dadr]
             if fresh:
-                meas = kernel.fbg(d.qfrc_passive, a.port_d, d.site_xmat, a.tip_site,
+                src, off = (self._sclera, 2 * i) if self._surgical else (d.qfrc_passive, a.port_d)
+                meas = kernel.fbg(src, off, d.site_xmat, a.tip_site,
                                   self._tip_force[i], self._bias[arm], z[5 * i : 5 * i + 5], sd,
                                   sp.resolution_n)
                 depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
