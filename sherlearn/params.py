@@ -225,6 +225,18 @@ class PortParams:
     offset the static force grows 5x from 4 to 24 mm depth (k 40 -> 200 N/m); a fast step sees
     1.5x the slow stiffness, relaxing with 0.3 s; the shaft slides at 30 mN of axial friction and
     sticks at reversals (presliding 0.1 mm).
+
+    The whole plant (benchmarks/port_model.py, right tool, eye free so the orbit's 42 N/m at the
+    port is in series; v0 in brackets): 45 / 86 / 131 / 185 / 250 mN at 0.5-2.5 mm of tool
+    travel across the shaft at 2 mm/s (34 / 67 / 99 / 132 / 164); 1 mm across then inserted
+    4 -> 20 mm: 38, 59, 72, 82, 90 mN at 4, 8, 12, 16, 20 mm (66 at every depth); port alone
+    (eye held): 57 -> 208 mN (98 -> 93); a 1 mm move ends at 79 mN at 1 mm/s, 90 at 3 mm/s,
+    both relaxing to 70 (v0: 66 either way); an insertion reversal at 1 mm/s flips a ~3 mN
+    lateral force (v0: 0). Real log for comparison (smoothed001.csv, Fs by Depth, median /
+    p90): 0.7 / 14 mN at 4-8 mm, 11 / 30 at 8-12, 25 / 85 at 16-20, 88 / 190 at 20-24 mm, and
+    |dF/dt| near depth reversals twice its median elsewhere (24 vs 11 mN/s). Its Depth reaches
+    24.8 mm where this eye's retina lies ~21.5 mm down the shaft: the log measures depth from
+    another origin.
     The FBG (sclerotomy force) reads the lateral force only: the axial friction reaches it
     through the eye's rotation, never directly.
     """
