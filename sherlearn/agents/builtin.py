@@ -62,44 +62,54 @@ class RandomConfig(AgentConfig):
         return RandomPolicy(ctx.seed, self.scale)
 
 
-OPERATOR_USAGE = f"operator:{'|'.join(MODES)}:{'|'.join(POSTURES)}[:SURGEON_SEED]"
+OPERATOR_USAGE = (f"operator:{'|'.join(MODES)}:{'|'.join(POSTURES)}[:SURGEON_SEED]"
+                  "[:v0|v1|auto]")
+_WORLDS = ("v0", "v1", "auto")
 
 
 @AgentConfig.register_subclass("operator")
 @dataclass(frozen=True)
 class OperatorConfig(AgentConfig):
     """A simulated surgeon of sherlearn.teleop.operators: its skill from ``surgeon_seed``,
-    its trial noise from the seed it is built with (``reset(seed=...)``)."""
+    its trial noise from the seed it is built with (``reset(seed=...)``); ``world``: its brain
+    (``auto``: v1 on a v1 environment, the v0 brain otherwise); ``day``: the paper's day of
+    its trials (1-5; 0: from each trial's seed, v1 only)."""
 
     usage = OPERATOR_USAGE
     mode: str = "bmat"
     posture: str = "sitting"
     surgeon_seed: int = 0
+    world: str = "auto"
+    day: int = 0
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES or self.posture not in POSTURES:
+        if self.mode not in MODES or self.posture not in POSTURES or self.world not in _WORLDS:
             raise ConfigError(f"bad operator {self.spec()!r}; use {OPERATOR_USAGE}")
 
     @classmethod
     def from_args(cls, args: str | None) -> AgentConfig:
         parts = (args or "").split(":")
         spec = f"operator:{args}" if args is not None else "operator"
+        world = parts.pop().lower() if len(parts) > 2 and parts[-1].lower() in _WORLDS \
+            else "auto"
         if len(parts) not in (2, 3) or parts[0].lower() not in MODES or \
                 parts[1].lower() not in POSTURES:
             raise ConfigError(f"bad operator spec {spec!r}; use {OPERATOR_USAGE}")
         if len(parts) == 3 and not parts[2].isdigit():
             raise ConfigError(f"bad operator spec {spec!r}: SURGEON_SEED must be an integer")
-        return cls(parts[0].lower(), parts[1].lower(), int(parts[2]) if len(parts) == 3 else 0)
+        return cls(parts[0].lower(), parts[1].lower(), int(parts[2]) if len(parts) == 3 else 0,
+                   world)
 
     def spec(self) -> str:
         tail = f":{self.surgeon_seed}" if self.surgeon_seed else ""
+        tail += f":{self.world}" if self.world != "auto" else ""
         return f"operator:{self.mode}:{self.posture}{tail}"
 
     def build(self, ctx: AgentContext) -> Any:
         from sherlearn.teleop.operators import make_operator
 
         op = make_operator(self.mode, self.posture, seed=self.surgeon_seed,
-                           control_dt_s=ctx.control_dt_s)
+                           control_dt_s=ctx.control_dt_s, world=self.world, day=self.day)
         if ctx.seed is not None:
             op.reset(seed=ctx.seed)
         return op
@@ -292,3 +302,31 @@ def register_agent(name: str, factory: Callable[[AgentContext], Any],
                {"build": build, "usage": usage or name, "__module__": __name__})
     cls = dataclass(frozen=True)(cls)
     return AgentConfig.register_subclass(name)(cls)
+
+
+@AgentConfig.register_subclass("reallog")
+@dataclass(frozen=True)
+class RealLogConfig(AgentConfig):
+    """The real SHER logs' protocol (sherlearn.teleop.operators.single_hand): one hand on the
+    right handle, cooperative, no force control (run it with ``--safety off`` for the logs'
+    condition); its skill from ``surgeon_seed``, its trial noise from the seed it is built with."""
+
+    usage = "reallog[:SURGEON_SEED]"
+    surgeon_seed: int = 0
+
+    @classmethod
+    def from_args(cls, args: str | None) -> AgentConfig:
+        if args is not None and not args.isdigit():
+            raise ConfigError(f"bad agent spec 'reallog:{args}'; use {cls.usage}")
+        return cls(int(args) if args else 0)
+
+    def spec(self) -> str:
+        return f"reallog:{self.surgeon_seed}" if self.surgeon_seed else "reallog"
+
+    def build(self, ctx: AgentContext) -> Any:
+        from sherlearn.teleop.operators.single_hand import SingleHandOperator
+
+        op = SingleHandOperator(seed=self.surgeon_seed, control_dt_s=ctx.control_dt_s)
+        if ctx.seed is not None:
+            op.reset(seed=ctx.seed)
+        return op

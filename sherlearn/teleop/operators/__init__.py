@@ -57,8 +57,8 @@ __all__ = ["CRUISE_MPS", "MODES", "POSTURES", "PROFILES", "SITTING", "STANDING",
 
 
 def make_operator(mode: Literal["bmat", "bmac"] | str, posture: Literal["sitting", "standing"] | str,
-                  seed: int, control_dt_s: float = CONTROL_DT_S, **profile_overrides: Any
-                  ) -> BmatOperator | BmacOperator:
+                  seed: int, control_dt_s: float = CONTROL_DT_S, world: str = "v0", day: int = 0,
+                  **profile_overrides: Any) -> BmatOperator | BmacOperator:
     """A simulated surgeon for one of the paper's four conditions.
 
     Args:
@@ -66,6 +66,9 @@ def make_operator(mode: Literal["bmat", "bmac"] | str, posture: Literal["sitting
         posture: ``"sitting"`` (armrest) or ``"standing"``.
         seed: the operator's seed (its skill and its per-trial noise).
         control_dt_s: the environment's control period [s].
+        world: ``"v0"`` (the brain of the v0 datasets, default), ``"v1"`` (intentions like a
+            human's, :mod:`~sherlearn.teleop.operators.human`) or ``"auto"`` (v1 on a v1 env).
+        day: the paper's day of the trials (1-5; 0: from each trial's seed), v1 only.
         profile_overrides: fields of :class:`PostureProfile` to change (e.g. ``tremor_rms_m``).
 
     Returns:
@@ -83,5 +86,5 @@ def make_operator(mode: Literal["bmat", "bmac"] | str, posture: Literal["sitting
             raise ConfigError(f"unknown PostureProfile field in {sorted(profile_overrides)}: "
                               f"{err}") from None
     if mode == "bmat":
-        return BmatOperator(profile, seed, control_dt_s=control_dt_s)
-    return BmacOperator(profile, seed, control_dt_s=control_dt_s)
+        return BmatOperator(profile, seed, control_dt_s=control_dt_s, world=world, day=day)
+    return BmacOperator(profile, seed, control_dt_s=control_dt_s, world=world, day=day)

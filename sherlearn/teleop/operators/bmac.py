@@ -16,10 +16,11 @@ class BmacOperator(SimulatedOperator):
     mode = "bmac"
 
     def __init__(self, profile: PostureProfile, seed: int, config: BmacConfig | None = None,
-                 control_dt_s: float = CONTROL_DT_S, max_force_n: float = 2.0) -> None:
+                 control_dt_s: float = CONTROL_DT_S, max_force_n: float = 2.0,
+                 world: str = "v0", day: int = 0) -> None:
         self.config = config or BmacConfig()
         self.max_force_n = max_force_n
-        super().__init__(profile, seed, CRUISE_MPS["bmac"], control_dt_s)
+        super().__init__(profile, seed, CRUISE_MPS["bmac"], control_dt_s, world, day)
 
     def _reset_mode(self) -> None:
         self.arms = {a: BmacArm(self.config, self.dt) for a in ARMS}

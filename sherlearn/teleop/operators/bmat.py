@@ -20,10 +20,10 @@ class BmatOperator(SimulatedOperator):
     mode = "bmat"
 
     def __init__(self, profile: PostureProfile, seed: int, config: BmatConfig | None = None,
-                 spec: PhantomSpec | None = None, control_dt_s: float = CONTROL_DT_S) -> None:
+                 spec: PhantomSpec | None = None, control_dt_s: float = CONTROL_DT_S, world: str = "v0", day: int = 0) -> None:
         self.config = config or BmatConfig()
         self.spec = spec or PhantomSpec()
-        super().__init__(profile, seed, CRUISE_MPS["bmat"], control_dt_s)
+        super().__init__(profile, seed, CRUISE_MPS["bmat"], control_dt_s, world, day)
 
     def _reset_mode(self) -> None:
         self.devices = {a: SimulatedPhantom(self.spec) for a in ARMS}

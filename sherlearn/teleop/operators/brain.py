@@ -12,10 +12,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.errors import ConfigError
 from sherlearn.features import state_index
 from sherlearn.params import ARMS, CONTROL_DT_S
 from sherlearn.robot import quat_to_rot
-from sherlearn.teleop.operators.profiles import PostureProfile
+from sherlearn.teleop.operators.human import HumanBrain
+from sherlearn.teleop.operators.profiles import V1_MODES, PostureProfile
 from sherlearn.teleop.scripted import pivot_twist
 from sherlearn.teleop.tremor import Tremor, TremorConfig
 
@@ -23,6 +25,9 @@ Array = NDArray[np.float64]
 Obs = dict[str, NDArray[np.float32]]
 F32 = np.float32
 _T = state_index("target_dx")
+WORLDS = ("v0", "v1", "auto")
+"""v0: the brain of the v0 datasets (its golden frames); v1: :mod:`.human`; auto: v1 where the
+env that ``before_step`` gets is v1 (:func:`env_world`), v0 otherwise."""
 _DEPTH = {"right": state_index("right_insertion_depth"), "left": state_index("left_insertion_depth")}
 
 
@@ -30,6 +35,16 @@ def _pivot(v_tip_b: Array, v_port_b: Array, depth: float) -> Array:
     """Body twist moving the tip at ``v_tip_b`` and the shaft point at the port at
     ``v_port_b`` (2,): :func:`pivot_twist` with unit gain on ``-v_port_b``."""
     return pivot_twist(v_tip_b, -np.asarray(v_port_b), depth, 1.0)
+
+
+def env_world(env: Any) -> str:
+    """``"v1"`` for a v1 environment (its ``version``, or its task's), else ``"v0"``."""
+    env = getattr(env, "unwrapped", env)
+    for obj in (env, getattr(env, "task", None), getattr(env, "config", None)):
+        v = getattr(obj, "version", None)
+        if isinstance(v, str):
+            return "v1" if v == "v1" else "v0"
+    return "v0"
 
 
 class OUProcess:
@@ -60,9 +75,15 @@ class SimulatedOperator:
     mode: str = ""
 
     def __init__(self, profile: PostureProfile, seed: int, cruise_mps: float,
-                 control_dt_s: float = CONTROL_DT_S) -> None:
+                 control_dt_s: float = CONTROL_DT_S, world: str = "v0", day: int = 0) -> None:
+        if world not in WORLDS:
+            raise ConfigError(f"unknown operator world {world!r}; choose one of: "
+                              f"{', '.join(WORLDS)}")
         self.profile = profile
-        self.seed = int(seed)
+        self.world = world
+        self.day = int(day)
+        self.v1 = V1_MODES[self.mode]
+        self.seed = self.surgeon_seed = int(seed)
         self.dt = control_dt_s
         skill = np.random.default_rng([self.seed, 7919])
         self.cruise_mps = cruise_mps * float(skill.uniform(0.9, 1.1))
@@ -97,6 +118,7 @@ class SimulatedOperator:
         self._hooked = False
         self.pedal: Array = np.full(2, p.pedal_press)
         self.wrench = np.zeros(12)
+        self._human: HumanBrain | None = HumanBrain(self) if self.world == "v1" else None
         self._reset_mode()
 
     def _reset_mode(self) -> None:
@@ -105,6 +127,8 @@ class SimulatedOperator:
     # ------------------------------------------------------------------ the policy API
     def before_step(self, env: Any) -> None:
         """Advance the hands one tick and write their wrench and pedals into the env."""
+        if self.world == "auto" and self._tick == 0 and env_world(env) == "v1":
+            self._human = HumanBrain(self)
         self._prepare()
         self._hooked = True
         env.handle_wrench[:] = self.wrench.astype(F32)
@@ -123,7 +147,13 @@ class SimulatedOperator:
     def _prepare(self) -> None:
         perceived = self._buffer[0] if self._buffer else None
         self._step_pedals()
-        intents = self._intentions(perceived) if perceived is not None else None
+        if perceived is None:
+            intents = None
+        elif self._human is not None:
+            cruise = self.cruise_mps * max(0.3, 1.0 + float(self._speed.step()[0]))
+            intents = {a: Intent(*h) for a, h in self._human.intentions(perceived, cruise).items()}
+        else:
+            intents = self._intentions(perceived)
         self._move_hands(intents)
         self._prepared = True
 

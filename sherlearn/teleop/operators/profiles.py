@@ -55,6 +55,29 @@ class PostureProfile:
     (the paper's force peaks "at the beginning of each clutching"); decays in 50 ms."""
     hand_stiffness_npm: float = 300.0
     """BMAC: tremor displacement -> tremor force on the handle."""
+    # --- v1 only (world="v1", sherlearn.teleop.operators.human); v0 never reads these
+    v1_bandwidth_hz: float = 2.0
+    """[E] corner of the low-pass on the intentions (voluntary movement is under ~2 Hz)."""
+    v1_leak_scale: float = 0.6
+    """[E] v1 pivot leak = this x ``pivot_leak`` (x the operator's skill, day and trial)."""
+    v1_perception_tau_s: float = 0.3
+    """[E] time constant of the sclera load as the surgeon sees it (eye deformation)."""
+    v1_deadband_n: float = 0.03
+    """[E] seen load it does not correct [N]."""
+    v1_lapse_per_s: float = 0.05
+    """[E] rate of attention lapses (its load correction stops) [1/s]."""
+    v1_lapse_s: tuple[float, float] = (0.8, 2.0)
+    v1_jerk_per_s: float = 0.04
+    """[E] rate of fast un-pivoted moves (the whole shaft shifts) [1/s]."""
+    v1_jerk_s: tuple[float, float] = (0.15, 0.35)
+    v1_jerk_mps: tuple[float, float] = (2e-3, 5e-3)
+    """[E] speed of the shaft at the port in such a move [m/s]."""
+    v1_jerk_tip: float = 0.3
+    """[E] fraction of that move that the tip makes too."""
+    day_sd: float = 0.15
+    """[E] log-normal SD of the per-day factor on the leak, dead band, lapse and jerk rates."""
+    trial_sd: float = 0.12
+    """[E] log-normal SD of the per-trial factor on the same (and the left hand's load cap)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.tremor_rms_m < 1e-3:
@@ -69,7 +92,19 @@ STANDING = PostureProfile(
     "standing", tremor_rms_m=182e-6, reaction_delay_s=0.2, pivot_leak=0.75,
     force_gain_mps_per_n=0.015, speed_wobble=0.25, pedal_wobble=0.08,
     pedal_lapse_per_s=(0.04, 0.12), engage_jerk=0.4, reorient_m=(1.0e-3, 3.2e-3),
+    v1_lapse_per_s=0.08, v1_jerk_per_s=0.08,
 )
+
+
+@dataclass(frozen=True)
+class ModeV1:
+    """v1: what differs between the modes for the left hand (it turns the eye)."""
+
+    turn_cap_n: float
+    """[E] seen left-hand load beyond which it turns the eye no further [N]."""
+
+
+V1_MODES = MappingProxyType({"bmat": ModeV1(turn_cap_n=0.09), "bmac": ModeV1(turn_cap_n=0.11)})
 PROFILES = MappingProxyType({"sitting": SITTING, "standing": STANDING})
 CRUISE_MPS = MappingProxyType({"bmat": 0.0017, "bmac": 0.0022})
 """Tip cruise speed per mode: teleoperation is slower (paper: 27.5 s BMAT vs 21.6 s BMAC)."""
