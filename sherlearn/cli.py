@@ -16,7 +16,7 @@ from typing import Any, NoReturn
 from sherlearn.errors import SherlearnError
 
 COMMANDS = ("demo", "record", "convert", "train", "eval", "report", "study", "import", "teleop",
-            "standin", "repair", "view")
+            "standin", "repair", "view", "calibrate")
 
 DESCRIPTION = """\
 sherlearn: learning from demonstration on a bimanual Steady-Hand Eye Robot pair

@@ -346,7 +346,14 @@ VIEW_CASES: list[tuple[list[str], str]] = [
 ]
 """``sherlearn view`` (lerobot's viewer with the forces; tests/test_lerobot_viz.py)."""
 
-CASES = TABLE + GENERATED + _repair_cases() + VIEW_CASES
+CALIBRATE_CASES: list[tuple[list[str], str]] = [
+    (["calibrate", "--trials", "0"], "--trials"), (["calibrate", "--paper-trials", "-1"],
+                                                   "--paper-trials"),
+    (["calibrate", "--plant", "v9"], "--plant"), (["calibrate", "--seed", "-3"], "--seed"),
+]
+"""``sherlearn calibrate`` (tests/test_calibration.py)."""
+
+CASES = TABLE + GENERATED + _repair_cases() + VIEW_CASES + CALIBRATE_CASES
 
 
 def test_there_are_enough_cases() -> None:

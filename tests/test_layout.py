@@ -56,7 +56,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("registry", ("sherlearn.agents",)),
     ("data+eval", ("sherlearn.record", "sherlearn.importers", "sherlearn.metrics",
                    "sherlearn.report", "sherlearn.evaluate*", "sherlearn.train",
-                   "sherlearn.results")),
+                   "sherlearn.results", "sherlearn.calibration")),
     ("top", ("sherlearn.commands", "sherlearn.cli", "sherlearn.__main__",
              "sherlearn.lerobot_plugins")),
 )
