@@ -99,7 +99,7 @@ def tick_cost(ticks: int = 1000, rounds: int = 3) -> dict[str, float]:
     for _ in range(rounds):
         for k, env in envs.items():
             env.reset(seed=0)
-            act = np.zeros(env.action_space.shape)
+            act = np.zeros(env.action_space.shape or (0,))
             t0 = time.perf_counter()
             for _ in range(ticks):
                 _, _, term, trunc, _ = env.step(act)

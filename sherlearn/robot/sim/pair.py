@@ -215,8 +215,9 @@ class SimPair:
             d.ctrl[a.act] = v
             d.ctrl[a.act_ff] = v
         if self._surgical:
+            port, args = kernel.port_forces, self._port_args()
             for _ in range(self.params.sim.substeps):
-                self._port_step()
+                port(*args)
                 mujoco.mj_step(m, d)
             self._sclera_update()
         else:
@@ -225,11 +226,15 @@ class SimPair:
         self._contacts()
         self._read_sensors()
 
+    def _port_args(self) -> tuple[Array, ...]:
+        """Surgical port: the arguments of kernel.port_forces (views of mjData, no copies)."""
+        d = self.data
+        return (d.qpos, d.qfrc_applied, self._port_qs, self._port_ds, self._ins_qs,
+                self._ins_ds, self._port_k, self._port_state, self._port_force)
+
     def _port_step(self) -> None:
         """Surgical port: lateral and shaft-friction forces for the next physics step."""
-        d = self.data
-        kernel.port_forces(d.qpos, d.qfrc_applied, self._port_qs, self._port_ds, self._ins_qs,
-                           self._ins_ds, self._port_k, self._port_state, self._port_force)
+        kernel.port_forces(*self._port_args())
 
     def _sclera_update(self) -> None:
         """Surgical port: total lateral force of the last step (damping + applied), per arm."""
