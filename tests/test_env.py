@@ -96,3 +96,22 @@ def test_time_limit_truncates() -> None:
         if trunc:
             break
     assert trunc and not term and steps == 20
+
+
+def test_task_version_is_a_config_field() -> None:
+    from sherlearn.env.factory import EnvConfig, make_env
+    from sherlearn.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="v0, v1"):
+        EnvConfig(version="v2")
+    assert EnvConfig().episode_s == 60.0 and EnvConfig(time_limit_s=5.0).episode_s == 5.0
+    assert EnvConfig().plant() == EnvConfig(version="v0").plant()  # v0: AllParams()
+    v1 = gym.make("sherlearn/VesselFollowing-v1").unwrapped
+    try:
+        assert v1.time_limit_s == EnvConfig(version="v1").episode_s > 60.0
+        assert v1.sim.params.eye == EnvConfig(version="v1").plant().eye
+    finally:
+        v1.close()
+    v0 = make_env(time_limit_s=1.0)
+    assert type(v0.task).__name__ == "SimTask"
+    v0.close()

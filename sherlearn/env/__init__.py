@@ -8,8 +8,8 @@ comes from a task source (:mod:`~sherlearn.env.task`). One factory builds it fro
 :mod:`~sherlearn.env.standin` is the ROS node that plays the robots with the MuJoCo pair.
 
 Importing this package (or ``sherlearn``: see its docstring) registers
-``sherlearn/VesselFollowing-v0`` with gymnasium by its entry-point string; nothing else loads
-until ``gym.make``.
+``sherlearn/VesselFollowing-v0`` and ``-v1`` with gymnasium by their entry-point string; nothing
+else loads until ``gym.make``.
 
 The observation's keys are lerobot's, with dots (``observation.state``, ...;
 :mod:`sherlearn.features`). Wrap the environment in :class:`DotFreeKeys` for a library whose
@@ -24,9 +24,15 @@ from typing import Any
 from gymnasium.envs.registration import register, registry
 
 ENV_ID = "sherlearn/VesselFollowing-v0"
+ENV_ID_V1 = "sherlearn/VesselFollowing-v1"
+"""Generated layouts seen through the microscope's view, on the surgical plant
+(:mod:`sherlearn.env.task_v1`); the same factory with ``version="v1"``."""
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sherlearn.env.factory:gym_entry")
+if ENV_ID_V1 not in registry:
+    register(id=ENV_ID_V1, entry_point="sherlearn.env.factory:gym_entry",
+             kwargs={"version": "v1"})
 
 
 def __getattr__(name: str) -> Any:
@@ -37,4 +43,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["ENV_ID", "DotFreeKeys"]
+__all__ = ["ENV_ID", "ENV_ID_V1", "DotFreeKeys"]

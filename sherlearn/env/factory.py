@@ -29,6 +29,10 @@ from sherlearn.robot import RobotBackend
 from sherlearn.safety import SafetyConfig, SafetyMode
 
 ROBOTS = ("sim", "ros")
+VERSIONS = ("v0", "v1")
+"""Task versions: v0 the paper's fixed layout (the datasets recorded so far); v1 generated
+layouts seen through the microscope's view, on the surgical plant (:mod:`sherlearn.env.task_v1`)."""
+V0_TIME_LIMIT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -36,9 +40,12 @@ class EnvConfig:
     """Everything that builds an environment.
 
     Attributes:
+        version: the task, ``"v0"`` (default) or ``"v1"`` (generated layouts needing eye turns
+            and depth changes, on ``AllParams.surgical()`` unless ``params`` is given).
         robot: ``"sim"`` (the MuJoCo pair) or ``"ros"`` (the real pair, or ``sherlearn standin``).
         safety: the safety layer's mode; ``safety_config`` its other settings.
-        time_limit_s: episode length before truncation.
+        time_limit_s: episode length before truncation (None: 60 s on v0, 120 s on v1,
+            :data:`sherlearn.env.task_v1.V1_TIME_LIMIT_S`).
         physics_dt_s, control_dt_s: the simulator's rates (the ROS pair has its own control
             period, in its :class:`~sherlearn.robot.ros.config.RosPairConfig`).
         render_mode, width, height: ``"rgb_array"`` renders the microscope camera (sim only).
@@ -50,7 +57,7 @@ class EnvConfig:
     robot: str = "sim"
     safety: str | SafetyMode = "barrier"
     safety_config: SafetyConfig | None = None
-    time_limit_s: float = 60.0
+    time_limit_s: float | None = None
     physics_dt_s: float = PHYSICS_DT_S
     control_dt_s: float = CONTROL_DT_S
     render_mode: str | None = None
@@ -59,11 +66,36 @@ class EnvConfig:
     params: AllParams | None = None
     master_uri: str | None = None
     ros: dict[str, Any] | None = None
+    version: str = "v0"
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
             raise ConfigError(f"unknown robot {self.robot!r}; choose one of: {', '.join(ROBOTS)}")
+        if self.version not in VERSIONS:
+            raise ConfigError(f"unknown task version {self.version!r}; choose one of: "
+                              f"{', '.join(VERSIONS)}")
         SafetyMode.parse(self.safety)
+
+    @property
+    def episode_s(self) -> float:
+        """The time limit: ``time_limit_s``, or the version's default."""
+        if self.time_limit_s is not None:
+            return float(self.time_limit_s)
+        if self.version == "v1":
+            from sherlearn.env.task_v1 import V1_TIME_LIMIT_S
+
+            return V1_TIME_LIMIT_S
+        return V0_TIME_LIMIT_S
+
+    def plant(self) -> AllParams:
+        """The simulated plant: ``params``, else v0's ``AllParams()`` or v1's surgical one."""
+        if self.params is not None:
+            return self.params
+        surgical = getattr(AllParams, "surgical", None)  # W1's plant, once it has landed
+        if self.version == "v1" and surgical is not None:
+            plant: AllParams = surgical()
+            return plant
+        return AllParams()
 
 
 def make_backend(config: EnvConfig) -> RobotBackend:
@@ -71,9 +103,8 @@ def make_backend(config: EnvConfig) -> RobotBackend:
     if config.robot == "sim":
         from sherlearn.robot.sim.pair import SimPair
 
-        plant = config.params or AllParams()
-        rates = SimParams(config.physics_dt_s, config.control_dt_s, config.time_limit_s)
-        return SimPair(replace(plant, sim=rates))
+        rates = SimParams(config.physics_dt_s, config.control_dt_s, config.episode_s)
+        return SimPair(replace(config.plant(), sim=rates))
     from sherlearn.robot.ros.backend import RosPair
 
     kw = {k: v for k, v in (config.ros or {}).items() if v is not None}
@@ -94,21 +125,26 @@ def make_env(config: EnvConfig | None = None, **fields_: Any) -> VesselFollowing
                               f"EnvConfig has: {', '.join(sorted(known))}")
         config = replace(config, **fields_)
     backend = make_backend(config)
-    if config.robot == "sim":
+    if config.robot == "sim" and config.version == "v1":
+        from sherlearn.env.task_v1 import SimTaskV1
+
+        task: Any = SimTaskV1(backend)  # type: ignore[arg-type]
+    elif config.robot == "sim":
         from sherlearn.env.task import SimTask
 
-        task: Any = SimTask(backend)  # type: ignore[arg-type]
+        task = SimTask(backend)  # type: ignore[arg-type]
     else:
         from sherlearn.env.task import PublishedTask
 
         task = PublishedTask(backend)
-    return VesselFollowingEnv(backend, task, config.safety, config.time_limit_s,
+    return VesselFollowingEnv(backend, task, config.safety, config.episode_s,
                               config.render_mode, config.width, config.height,
                               config.safety_config)
 
 
 def gym_entry(**kwargs: Any) -> VesselFollowingEnv:
-    """``gym.make("sherlearn/VesselFollowing-v0", **kwargs)``: EnvConfig fields as keywords."""
+    """``gym.make("sherlearn/VesselFollowing-v0", **kwargs)``: EnvConfig fields as keywords
+    (``sherlearn/VesselFollowing-v1`` registers ``version="v1"`` among them)."""
     return make_env(**kwargs)
 
 

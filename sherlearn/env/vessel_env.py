@@ -179,6 +179,9 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
         }
         if task.get("tracking_error_m") is not None:
             info["tracking_error_m"] = float(task["tracking_error_m"])
+        for key in ("target_in_view", "view_rotation_needed_rad"):  # v1's view (task_v1)
+            if key in task:
+                info[key] = task[key]
         if report is not None:
             info["safety"] = report
         return info

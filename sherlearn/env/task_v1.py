@@ -1,0 +1,195 @@
+"""The task of ``sherlearn/VesselFollowing-v1``: generated layouts, seen through the microscope.
+
+As v0's trial (:mod:`sherlearn.env.task`): from the intersection along each vessel in the
+trial's random order, touch its pin, back along it, end at the intersection. What v1 adds:
+
+- the layout is drawn per episode from the environment's seed (:mod:`sherlearn.env.layout`):
+  curved, branching vessels out to the periphery, the scene's sites and capsules moved onto it;
+- the view rule: a waypoint counts only while it is inside the microscope's view cone
+  (:attr:`~sherlearn.env.layout.LayoutConfig.view_half_angle_rad` about the optical axis, at the
+  eye centre), and a pin only if touched while in view. Pins in the periphery lie 10-15 deg
+  outside the view at rest, so the left tool must turn the eye; the right tool's depth changes
+  by several mm between pins.
+
+Success: every pin touched in view, in the trial's order; back at the intersection after the last
+pin; no retina contact; within the time limit. The observation is v0's (``target_d*`` still
+point at the current waypoint); the eye rotation a target needs is in the task's report and
+``info`` (``view_rotation_needed_rad``), never in the observation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sherlearn.env.layout import (
+    LayoutConfig,
+    SceneLayout,
+    VesselLayout,
+    generate_layout,
+    rotation_to_view,
+    view_angle,
+)
+from sherlearn.env.task import REACH_TOL_M, Array, SimTask, TrialState, VesselTrial
+from sherlearn.params import EyeParams
+from sherlearn.robot.sim.pair import VESSELS, SimPair, Truth
+
+V1_TIME_LIMIT_S = 120.0
+"""[E] v1's episode length: the paper's trials take 21.6-27.5 s on average (SD up to 17 s) on a
+layout whose vessels are ~4 mm long; v1's are ~8 mm, out and back, with eye turns between
+vessels, so about twice the path and time, with the same margin v0's 60 s gives."""
+VIEW_MARGIN_RAD = math.radians(1.5)
+"""[E] how far inside the view edge :meth:`SimTaskV1.view_rotation_needed` aims a pin
+(the farthest pin then needs at most 12.5 + 1.5 = 14 deg, under the 15 deg safe rotation)."""
+
+
+@dataclass
+class ViewTrialState(TrialState):
+    """v0's trial state and what the view rule adds."""
+
+    pins_out_of_view: list[str] = field(default_factory=list)  # touched while out of view
+    view_blocked_ticks: int = 0  # ticks the tip was at its target but the target out of view
+    max_eye_rotation_rad: float = 0.0
+
+
+class ViewTrial(VesselTrial):
+    """v0's trial on a generated layout, scored through the microscope's view."""
+
+    state: ViewTrialState
+
+    def __init__(self, sim: SimPair, eye: EyeParams, config: LayoutConfig) -> None:
+        super().__init__(sim, eye)
+        self.config = config
+        self.scene = SceneLayout(sim.model)
+        self.layout: VesselLayout | None = None
+        self.state = ViewTrialState(order=VESSELS, waypoints=[])
+
+    def reset(self, rng: np.random.Generator) -> ViewTrialState:
+        layout = generate_layout(rng, self.eye, self.config)
+        self.scene.apply(layout, self.sim.data)
+        self.layout = layout
+        self.vessels = {v: np.asarray(p, dtype=float) for v, p in layout.trunks.items()}
+        self.intersection = np.asarray(layout.intersection, dtype=float)
+        for v, pts in self.vessels.items():
+            ab = pts[1:] - pts[:-1]
+            self._segments[v] = (pts[:-1], ab, (ab * ab).sum(axis=1))
+        base = super().reset(rng)
+        self.state = ViewTrialState(order=base.order, waypoints=base.waypoints)
+        return self.state
+
+    @property
+    def half_angle(self) -> float:
+        return self.config.view_half_angle_rad
+
+    def in_view(self, rot: Array, p_eye: Array) -> bool:
+        return view_angle(rot, p_eye) <= self.half_angle
+
+    def _require_layout(self) -> VesselLayout:
+        if self.layout is None:
+            raise RuntimeError("the v1 trial has no layout before its first reset")
+        return self.layout
+
+    def _touch_pins(self, truth: Truth, rot: Array, ev: dict[str, float]) -> None:
+        """First touch of each pin counts, in view only, in the order they happen."""
+        s, layout = self.state, self._require_layout()
+        for k, v in enumerate(VESSELS):
+            if truth.pin_penetration[k] <= 0.0 or v in s.pins_touched:
+                continue
+            if not self.in_view(rot, layout.pin(v)):
+                ev["pin_out_of_view"] = 1.0
+                if v not in s.pins_out_of_view:
+                    s.pins_out_of_view.append(v)
+                continue
+            s.pins_touched.append(v)
+            ev["pin"] = 1.0
+            if v != s.order[len(s.pins_touched) - 1]:
+                ev["wrong_pin"] = 1.0
+
+    def update(self, truth: Truth, depth_right_m: float) -> dict[str, float]:
+        """Advance the trial after a tick; returns the tick's events for the reward."""
+        s = self.state
+        ev = {"waypoint": 0.0, "pin": 0.0, "retina_contact": 0.0, "wrong_pin": 0.0,
+              "out_of_view": 0.0, "pin_out_of_view": 0.0}
+        tip, rot = truth.tip_world["right"], self.eye_rotation()
+        self._touch_pins(truth, rot, ev)
+        touching = truth.retina_penetration > 0.0
+        if touching and not s.in_retina_contact:
+            s.retina_contacts += 1
+            ev["retina_contact"] = 1.0
+        s.in_retina_contact = touching
+        s.left_eye = s.left_eye or depth_right_m < 0.001
+        s.max_eye_rotation_rad = max(s.max_eye_rotation_rad, truth.eye_rotation_rad)
+        wp = self.current()
+        if wp.vessel is not None:
+            s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
+        if s.index < len(s.waypoints):
+            off = tip - rot @ wp.eye_pos
+            reached = math.sqrt(float(off @ off)) < REACH_TOL_M
+            if wp.is_pin:
+                reached = wp.vessel in s.pins_touched
+            elif reached and not self.in_view(rot, wp.eye_pos):
+                s.view_blocked_ticks += 1
+                ev["out_of_view"] = 1.0
+                reached = False
+            if reached:
+                s.index += 1
+                ev["waypoint"] = 1.0
+        return ev
+
+    def eye_rotation_vector(self) -> Array:
+        """(3,) the eye's rotation from rest as a world rotation vector (axis * angle) [rad]."""
+        quat, vec = np.zeros(4), np.zeros(3)
+        mujoco.mju_mat2Quat(quat, self.eye_rotation().reshape(9))
+        mujoco.mju_quat2Vel(vec, quat, 1.0)
+        return vec
+
+    def view_rotation_needed(self, margin_rad: float = VIEW_MARGIN_RAD) -> Array:
+        """(3,) world rotation vector from rest that brings the current vessel's pin
+        ``margin_rad`` inside the view (zero on the way to the intersection and for a pin in
+        view at rest): where the left tool should hold the eye."""
+        wp = self.current()
+        if wp.vessel is None:
+            return np.zeros(3)
+        return rotation_to_view(self._require_layout().pin(wp.vessel), self.half_angle,
+                                margin_rad)
+
+
+class SimTaskV1(SimTask):
+    """The v1 trial scored on the simulated pair's ground truth (v0's reward)."""
+
+    trial: ViewTrial
+
+    def __init__(self, sim: SimPair, config: LayoutConfig | None = None) -> None:
+        self.sim = sim
+        self.trial = ViewTrial(sim, sim.params.eye, config or LayoutConfig())
+        self._prev_dist = 0.0
+
+    @property
+    def layout(self) -> VesselLayout | None:
+        return self.trial.layout
+
+    def view_rotation_needed(self, margin_rad: float = VIEW_MARGIN_RAD) -> Array:
+        """See :meth:`ViewTrial.view_rotation_needed` (an expert's plan; not an observation)."""
+        return self.trial.view_rotation_needed(margin_rad)
+
+    def report(self) -> dict[str, Any]:
+        out = super().report()
+        trial, st = self.trial, self.trial.state
+        wp = trial.current()
+        angle = view_angle(trial.eye_rotation(), wp.eye_pos)
+        out.update({
+            "version": "v1",
+            "target_in_view": bool(angle <= trial.half_angle),
+            "target_view_angle_rad": angle,
+            "view_half_angle_rad": trial.half_angle,
+            "view_rotation_needed_rad": trial.view_rotation_needed(),
+            "eye_rotation_vec_rad": trial.eye_rotation_vector(),
+            "pins_out_of_view": tuple(st.pins_out_of_view),
+            "view_blocked_ticks": st.view_blocked_ticks,
+            "max_eye_rotation_rad": st.max_eye_rotation_rad,
+        })
+        return out
