@@ -217,8 +217,11 @@ class PortParams:
         F_el  = -k(d) x (1 + (|x| / stiffening_length_m)^2)       (stiffening, radial)
         F_ve  : Maxwell branch, dF_ve = -relax_ratio k(d) dx - F_ve dt / relax_tau_s
         F     = F_el + F_ve - damping_nspm x_dot                   (what the FBG reads)
-        axial : Dahl friction on the insertion slide, dz = ds (1 - sign(ds) z / presliding_m),
-                F_ax = -shaft_friction_n z / presliding_m (a plateau, stick at reversals)
+        axial : bristle friction on the insertion slide (LuGre without damping), with slip s:
+                g(v) = F_c + (F_s - F_c) exp(-(v / stribeck_velocity_mps)^2)
+                dz = ds (1 - sign(ds) z F_c / (presliding_m g(v))),  F_ax = -F_c z / presliding_m
+                (F_c = shaft_friction_n, F_s = static_friction_n): a plateau F_c, a stick
+                (presliding) at reversals and a breakaway peak up to F_s on slow starts
 
     Key figures (the SimPair, measured by tests/test_port_model.py): secant stiffness at 12 mm
     depth 104 N/m x (1 + (x/1.5 mm)^2): 104 mN at 1 mm -> 1.44x, 2.78x at 2 mm; at the same
@@ -267,6 +270,12 @@ class PortParams:
     trocars show 0.25-3 N with 0.2-2.5 N stick-slip at reversals (van den Dobbelsteen 2007) on
     5-12 mm seals; scaled by the seal circumference (0.5 mm vs 5-12 mm) -> ~10-150 mN; 30 mN
     [E]."""
+    static_friction_n: float = 0.045
+    """[E] breakaway (static) friction, F_s of the Stribeck curve: trocars stick-slip at
+    reversals by about as much again as they slide (van den Dobbelsteen 2007: 0.2-2.5 N of
+    stick-slip on 0.25-3 N of friction); 1.5 F_c."""
+    stribeck_velocity_mps: float = 5e-4
+    """[E] slip speed below which the friction rises towards F_s (0.5 mm/s: a slow reversal)."""
     presliding_m: float = 1e-4
     """[E] Dahl presliding length: after a reversal the shaft carries the sclera and valve with
     it (stick) and the friction swings across over ~2x this travel before it slides again;

@@ -192,6 +192,22 @@ def test_shaft_friction_plateau_and_stick_at_reversal(surgical: AllParams) -> No
     assert _friction_force(v0) == 0.0
 
 
+def test_shaft_friction_rises_towards_static_at_a_smooth_reversal(surgical: AllParams) -> None:
+    """A sinusoidal insertion (+-1 mm, 4 s): the friction is F_c mid-stroke (1.6 mm/s) and
+    rises towards F_s as the shaft slows to the turning point (Stribeck), then sticks across."""
+    sim = SimPair(surgical)
+    w = 2 * math.pi / 4.0
+    fric = []
+    for i in range(400):
+        drive(sim, axial(0.001 * w * math.cos(w * i * DT)), DT)
+        fric.append(_friction_force(sim))
+    f = np.abs(np.array(fric))
+    fc, fs = surgical.port.shaft_friction_n, surgical.port.static_friction_n
+    assert f[200] == pytest.approx(fc, rel=0.02)  # mid-stroke, full speed
+    assert 1.1 * fc < f[95:105].max() <= fs  # slowing into the turning point at t = 1 s
+    assert f[120:130].min() < 0.2 * fc  # then the stick: the friction swings through zero
+
+
 def _eye_alone(params: AllParams) -> SimPair:
     sim = SimPair(params)
     sim.model.eq_active0[:] = 0  # free the eye from both ports

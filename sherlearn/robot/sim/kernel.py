@@ -80,8 +80,11 @@ def port_forces(qpos: Array, qfrc_applied: Array, port_q: IntArray, port_d: IntA
     """The surgical port's forces for the next physics step (``PortParams``), per arm: the
     lateral elastic + viscoelastic force on the two lateral slides and the Dahl friction on the
     insertion slide, written to qfrc_applied and to ``force`` (n_arms, 3: lateral x, y, axial).
+    The friction is LuGre's without its damping terms: the bristle deflection z saturates at
+    z_0 g(v) / F_c with the Stribeck curve g(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2), so a slow
+    start after a reversal breaks away near F_s and then slides at F_c.
 
-    ``k`` = (k_base, k_depth, x_s, relax_ratio, exp(-dt / tau), friction, presliding length);
+    ``k`` = (k_base, k_depth, x_s, relax_ratio, exp(-dt / tau), F_c, z_0, F_s, v_s, dt);
     ``state`` (n_arms, 6) = previous lateral x, y, Maxwell force x, y, previous depth, Dahl
     deflection. Damping is MuJoCo's own (dof_damping)."""
     for arm in range(port_q.shape[0]):
@@ -93,9 +96,11 @@ def port_forces(qpos: Array, qfrc_applied: Array, port_q: IntArray, port_d: IntA
         state[arm, 2] = k[4] * state[arm, 2] - km * (x0 - state[arm, 0])
         state[arm, 3] = k[4] * state[arm, 3] - km * (x1 - state[arm, 1])
         state[arm, 0], state[arm, 1] = x0, x1
-        ds = s - state[arm, 4]  # Dahl: dz = ds (1 - sign(ds) z / z_max), |z| <= z_max
-        z = state[arm, 5] + ds - abs(ds) * state[arm, 5] / k[6]
-        z = min(max(z, -k[6]), k[6])
+        ds = s - state[arm, 4]  # dz = ds (1 - sign(ds) z / z_ss(v)), |z| <= z_ss(v)
+        u = ds / (k[8] * k[9])
+        z_ss = k[6] * (1.0 + (k[7] / k[5] - 1.0) * math.exp(-u * u))
+        z = state[arm, 5] + ds - abs(ds) * state[arm, 5] / z_ss
+        z = min(max(z, -z_ss), z_ss)
         state[arm, 4], state[arm, 5] = s, z
         force[arm, 0] = -kd * x0 * (1.0 + r2) + state[arm, 2]
         force[arm, 1] = -kd * x1 * (1.0 + r2) + state[arm, 3]

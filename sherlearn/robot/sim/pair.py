@@ -16,7 +16,8 @@ The surgical plant (``AllParams.surgical()``, ``PortParams.model == "surgical"``
 lateral springs by :func:`sherlearn.robot.sim.kernel.port_forces` (stiffening with the offset,
 stiffer with depth, a viscoelastic branch), applied in ``qfrc_applied`` before each physics step
 (the substeps then run one ``mj_step`` at a time), keeps MuJoCo's damping on the slides and adds
-Dahl friction (a Coulomb plateau reached over a presliding length) on the insertion slide. The sclera force is then the slides'
+friction on the insertion slide (a plateau reached over a presliding length, a breakaway
+peak on slow starts: kernel.port_forces). The sclera force is then the slides'
 passive (damping) plus applied force: the total lateral force, as the FBG reads it.
 
 The retina (a sphere of radius ``EyeParams.retina_radius_m``) and the pins are analytic contacts:
@@ -140,7 +141,8 @@ class SimPair:
         self._port_k = np.array([p.stiffness_base_npm, p.stiffness_per_depth_npm_per_m,
                                  p.stiffening_length_m, p.relax_ratio,
                                  math.exp(-self.model.opt.timestep / p.relax_tau_s),
-                                 p.shaft_friction_n, p.presliding_m])
+                                 p.shaft_friction_n, p.presliding_m, p.static_friction_n,
+                                 p.stribeck_velocity_mps, self.model.opt.timestep])
         self._sclera = np.zeros(2 * len(ARMS))  # surgical: lateral force per arm, ARMS order
         self.reset()
 
