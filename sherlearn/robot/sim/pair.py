@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -228,7 +229,7 @@ class SimPair:
         self._contacts()
         self._read_sensors()
 
-    def _port_args(self) -> tuple[Array, ...]:
+    def _port_args(self) -> tuple[Any, ...]:
         """Surgical port: the arguments of kernel.port_forces (views of mjData, no copies)."""
         d = self.data
         return (d.qpos, d.qfrc_applied, self._port_qs, self._port_ds, self._ins_qs,
