@@ -254,7 +254,10 @@ class PortParams:
     not fitted: k(12 mm) = 104 N/m (v0's calibrated 100 N/m at v0's home depth) and k(24 mm) /
     k(4 mm) = 5, about half (in log) of the 9x the real log shows in sclera force from 4-8 mm to
     20-28 mm (15 vs 122-142 mN, smoothed001.csv); the rest is left to the operator's geometry
-    (pivot error grows with the lever). To be refitted against the logs (issue 15, calibrate)."""
+    (pivot error grows with the lever). To be refitted against the logs (issue 15, calibrate).
+    Check, not fitted: the real log's force follows the depth within strokes, dFs/dDepth median
+    5-8 mN/mm at 1.5-6 mm/s of insertion (17-20 at 0.5-1.5 mm/s), rising in and falling out;
+    the sim gives 3.3 mN/mm at 1 mm of offset with the eye free, 9.4 with it held."""
     stiffening_length_m: float = 1.5e-3
     """[E] offset at which the stiffness doubles: sclera and cannula hub stiffen (J-shaped
     stress-strain of sclera, e.g. Eilaghi 2010); 1.5 mm puts the doubling inside the 0.5-3 mm
