@@ -44,20 +44,20 @@ class Row:
     lo: float | None
     hi: float | None
     bar: str
+    inside: int = 0
+    """How many simulated trials have this statistic inside the bar."""
 
     @property
     def verdict(self) -> str:
         if self.lo is None and self.hi is None:
             return ""
         m = self.sim.mean
-        ok = math.isfinite(m) and (self.lo is None or m >= self.lo) and \
-            (self.hi is None or m <= self.hi)
-        return "PASS" if ok else "FAIL"
+        return "PASS" if _inside(m, self.lo, self.hi) else "FAIL"
 
     def to_dict(self) -> dict[str, object]:
         return {"statistic": self.key, "label": LABELS[self.key], "real": self.real.to_dict(),
                 "sim": self.sim.to_dict(), "accept_lo": self.lo, "accept_hi": self.hi,
-                "bar": self.bar, "verdict": self.verdict}
+                "bar": self.bar, "verdict": self.verdict, "trials_inside": self.inside}
 
 
 def bars(real: dict[str, Summary]) -> dict[str, tuple[float | None, float | None, str]]:
@@ -93,10 +93,16 @@ def real_summaries(robot_logs: Sequence[Trace], force_log: Trace | None) -> dict
     return out
 
 
+def _inside(v: float, lo: float | None, hi: float | None) -> bool:
+    return math.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi)
+
+
 def compare(real: dict[str, Summary], sim_traces: Sequence[Trace]) -> list[Row]:
+    """One row per statistic: PASS/FAIL on the simulated mean; ``inside`` counts the trials."""
     per = [trial_stats(t) for t in sim_traces]
     accept = bars(real)
-    return [Row(k, real[k], summarize([p[k] for p in per]), *accept[k]) for k in STAT_NAMES]
+    return [Row(k, real[k], summarize([p[k] for p in per]), *accept[k],
+                sum(_inside(p[k], *accept[k][:2]) for p in per)) for k in STAT_NAMES]
 
 
 def _pm(s: Summary, digits: int) -> str:
@@ -109,11 +115,12 @@ def _pm(s: Summary, digits: int) -> str:
 
 def table_text(rows: Sequence[Row]) -> str:
     """The rows as a fixed-width text table."""
-    head = ("statistic", "real logs", "sim", "accept", "")
+    head = ("statistic", "real logs", "sim", "accept", "mean", "trials in")
     lines = [head]
     for r in rows:
         d = 2 if r.key in ("force_depth_r", "in_eye_frac") else 0
-        lines.append((LABELS[r.key], _pm(r.real, d), _pm(r.sim, d), r.bar, r.verdict))
-    widths = [max(len(x[i]) for x in lines) for i in range(5)]
+        k = f"{r.inside}/{r.sim.n}" if r.verdict else ""
+        lines.append((LABELS[r.key], _pm(r.real, d), _pm(r.sim, d), r.bar, r.verdict, k))
+    widths = [max(len(x[i]) for x in lines) for i in range(len(head))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(x, widths, strict=True)).rstrip()
                      for x in lines)

@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.skip_paper:
         prow, extra = paper_table(args)
         print(f"\nThe paper's table: {args.paper_trials} simulated trials per condition, "
-              "safety paper (v0 environment, the study's operators)")
+              "safety paper (the environment and operators `sherlearn study` runs)")
         print(paper_text(prow, extra["afc_activations_right"]))
         doc.update(paper_trials=args.paper_trials, paper=prow, **extra)
     args.output.mkdir(parents=True, exist_ok=True)

@@ -60,22 +60,35 @@ class SingleHandProfile:
     """[E] the sim cannot take the tool out of the port: it starts just inside it."""
     retract_mps: float = 6e-3
     """[E] setup at the start of the still phase: home depth -> start depth along the shaft."""
-    deep_depth_m: Range = (16e-3, 19.5e-3)
+    deep_depth_m: Range = (16.5e-3, 18.5e-3)
     """[I] depth at the end of the insertion: the logs' Z stage travels 20-27 mm, the first
     third outside the eye; the sim's retina is ~22 mm along the shaft from the port."""
     insert_s: Range = (4.5, 6.5)
     """[I] insertion time (logs: force rising over ~4-6 s)."""
-    misalign_rad: float = 0.10
-    """[F] angle between the hand's insertion line and the shaft, mean (fitted: the force at
-    depth, smoothed001.csv ~122-142 mN at 20-28 mm)."""
-    misalign_sd: float = 0.3
-    """[E] its per-trial relative spread (log-normal)."""
+    misalign_rad: float = 0.11
+    """[F] angle between the hand's insertion line and the shaft, mean (fitted on the surgical
+    plant: the force on reaching depth, ~120-130 mN as the logs before their peak and as
+    smoothed001.csv's 122 mN at 20-24 mm)."""
+    drift_dir_rad: float = 0.0
+    """[E] direction of that sideways drift in {B} (the logs' stages move the same way trial
+    after trial: one surgeon, one habit); NaN: drawn once per surgeon from its seed. The
+    surgical plant is ~3x stiffer along x_B than along y_B (the same drift gives a 450 vs
+    150 mN peak): 0 is the stiff extreme, where the force is least sensitive to the angle;
+    the fitted amplitudes hold for it."""
+    drift_dir_sd_rad: float = 0.3
+    """[E] its per-trial spread (normal)."""
+    misalign_sd: float = 0.12
+    """[F] its per-trial relative spread (log-normal; with sweep_sd, fitted to the SD of the
+    per-trial max, 43 mN)."""
     hold_s: Range = (0.3, 1.0)
     """[I] at depth before the work move."""
-    sweep_m: float = 2.5e-3
-    """[F] lateral tip move of the work at depth, mean (fitted: the per-trial max, 310 mN)."""
-    sweep_sd: float = 0.25
-    """[E] its per-trial relative spread (log-normal; logs: max 217-352 mN)."""
+    sweep_m: float = 1.3e-3
+    """[F] lateral tip move of the work at depth, mean (fitted on the surgical plant: the mean
+    per-trial max, 310 mN)."""
+    sweep_sd: float = 0.12
+    """[F] its per-trial relative spread (log-normal; see misalign_sd)."""
+    sweep_turn_rad: float = 0.5
+    """[E] the work move's direction: the insertion drift's, turned by up to this much."""
     pivot_leak: float = 0.9
     """[E] fraction of the tip's lateral move that the shaft at the port makes too (no RCM)."""
     sweep_s: Range = (0.7, 1.4)
@@ -147,12 +160,20 @@ class SingleHandOperator:
         self.dt = control_dt_s
         self.config = config or BmacConfig()
         self.seed, self._episode = int(seed), 0
+        self._habit()
         self.reset(seed=None, _advance=False)
+
+    def _habit(self) -> None:
+        """What stays across this surgeon's trials (from its seed): the drift's direction."""
+        d = self.profile.drift_dir_rad
+        skill = np.random.default_rng([self.seed, 7919])
+        self.drift_dir_rad = float(skill.uniform(0.0, 2.0 * math.pi)) if math.isnan(d) else d
 
     def reset(self, seed: int | None = None, _advance: bool = True) -> None:
         """A new trial: every duration and amplitude drawn from ``(seed, trial count)``."""
         if seed is not None:
             self.seed, self._episode = int(seed), 0
+            self._habit()
         elif _advance:
             self._episode += 1
         self.rng = rng = np.random.default_rng([self.seed, self._episode, 4111])
@@ -178,13 +199,13 @@ class SingleHandOperator:
         """The trial's movements, from the depth reached at the end of the still phase."""
         p, rng, t = self.profile, self.rng, self._idle_s
         ins = max(self._deep - depth, 0.0)
-        ang = rng.uniform(0.0, 2.0 * math.pi)
+        ang = self.drift_dir_rad + p.drift_dir_sd_rad * float(rng.standard_normal())
         e = np.array([math.cos(ang), math.sin(ang)])
         drift = p.misalign_rad * float(rng.lognormal(0.0, p.misalign_sd)) * ins * e
         t_in = float(rng.uniform(*p.insert_s))
         segs = [Segment(t, t_in, ins, drift, drift.copy())]
         t += t_in + float(rng.uniform(*p.hold_s))
-        turn = rng.uniform(-0.5, 0.5)
+        turn = rng.uniform(-p.sweep_turn_rad, p.sweep_turn_rad)
         e2 = np.array([math.cos(ang + turn), math.sin(ang + turn)])
         sweep = p.sweep_m * float(rng.lognormal(0.0, p.sweep_sd)) * e2
         t_sw = float(rng.uniform(*p.sweep_s))
