@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sherlearn.calibration.stats import Trace, lowpass, trial_stats
+from sherlearn.calibration.stats import Array, Trace, lowpass, trial_stats
 
 SHOWN = 3  # traces per panel
 
@@ -24,7 +24,7 @@ def _traces(ax: object, traces: Sequence[Trace], title: str) -> None:
 def _depth(ax: object, force_log: Trace | None, sim: Sequence[Trace]) -> None:
     edges = np.arange(0.0, 0.030, 0.002)
 
-    def binned(trs: Sequence[Trace]) -> tuple[np.ndarray, np.ndarray]:
+    def binned(trs: Sequence[Trace]) -> tuple[Array, Array]:
         f = np.concatenate([lowpass(t.time_s, t.force_n) for t in trs])
         d = np.concatenate([t.depth_m for t in trs if t.depth_m is not None])
         m = f > 0.005

@@ -67,9 +67,9 @@ def read_force_log(data_dir: Path | None = None) -> Trace | None:
     if not path.is_file():
         return None
     d = np.genfromtxt(path, delimiter=",", names=True)
-    n = len(d)
-    return Trace(np.arange(n) * FORCE_LOG_DT_S, d["Fs"] * 1e-3, d["Depth"] * 1e-3,
-                 label="smoothed001")
+    time_s = np.arange(len(d), dtype=float) * FORCE_LOG_DT_S
+    return Trace(time_s, np.asarray(d["Fs"], dtype=float) * 1e-3,
+                 np.asarray(d["Depth"], dtype=float) * 1e-3, label="smoothed001")
 
 
 def depth_bins(tr: Trace, edges_m: tuple[float, ...] = (0.004, 0.008, 0.012, 0.016, 0.020,

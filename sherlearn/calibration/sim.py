@@ -26,16 +26,12 @@ _DEPTH = state_index("right_insertion_depth")
 
 
 def plant_params(plant: str = "surgical") -> AllParams:
-    """``surgical``: :meth:`AllParams.surgical` (issue 15's port and orbit) where this build
-    has it, else v0's plant; ``v0``: :class:`AllParams` as it was."""
-    if plant == "surgical" and hasattr(AllParams, "surgical"):
-        return AllParams.surgical()  # type: ignore[attr-defined, no-any-return]
-    return AllParams()
+    """``surgical``: :meth:`AllParams.surgical` (issue 15's port and orbit); ``v0``:
+    :class:`AllParams` as it was."""
+    return AllParams.surgical() if plant == "surgical" else AllParams()
 
 
 def plant_name(plant: str = "surgical") -> str:
-    if plant == "surgical" and not hasattr(AllParams, "surgical"):
-        return "v0 (AllParams.surgical not in this build)"
     return plant
 
 

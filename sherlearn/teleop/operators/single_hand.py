@@ -182,7 +182,7 @@ class SingleHandOperator:
         self.tremor = Tremor(TremorConfig(rms_m=p.tremor_rms_m), self.dt, rng)
         self._speed = OUProcess(p.speed_wobble, 0.5, self.dt, rng)
         self._wander = OUProcess(p.wander_m, p.wander_tau_s, self.dt, rng, dim=2)
-        self._wander_s = np.zeros(2)
+        self._wander_s: Array = np.zeros(2)
         self._end_s = math.inf
         self._hand = np.zeros(6)
         self._tick = 0
@@ -191,7 +191,7 @@ class SingleHandOperator:
         self._deep = float(rng.uniform(*p.deep_depth_m))
         self.duration_s = float(rng.uniform(*p.trial_s))
         self._idle_s = float(rng.uniform(*p.idle_before_s))
-        self.wrench = np.zeros(12)
+        self.wrench: Array = np.zeros(12)
         self.pedal = np.array([p.pedal, 0.0])
 
     # ------------------------------------------------------------------ the protocol
