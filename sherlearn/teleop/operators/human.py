@@ -73,8 +73,10 @@ class HumanBrain:
         self.lapse_s = 0.0
         self.jerk_s = 0.0
         self.jerk_v = np.zeros(2)
-        self.eye = ScriptedExpert(replace(ExpertConfig(), turn_force_cap_n=self.turn_cap_n),
-                                  control_dt_s=dt)
+        self.jerk_arm = "right"
+        turn = replace(ExpertConfig(), turn_force_cap_n=self.turn_cap_n,
+                       turn_rate_radps=math.radians(p.v1_turn_dps))
+        self.eye = ScriptedExpert(turn, control_dt_s=dt)
 
     def _events(self) -> None:
         p, dt = self.op.profile, self.op.dt
@@ -87,24 +89,30 @@ class HumanBrain:
             ang = self.rng.uniform(0.0, 2.0 * math.pi)
             speed = float(self.rng.uniform(*p.v1_jerk_mps))
             self.jerk_v = speed * np.array([math.cos(ang), math.sin(ang)])
+            self.jerk_arm = "left" if self.rng.random() < p.v1_jerk_left else "right"
 
     def _right(self, state: Array, rot_sb: Array, cruise: float) -> Array:
         p = self.op.profile
         rel = state[_T:_T + 3]
         dist = float(np.linalg.norm(rel))
-        speed = min(cruise, p.approach_gain_per_s * dist)
+        speed = min(cruise, p.v1_approach_gain_per_s * dist)
         v_s = rel / dist * speed if dist > 1e-9 else np.zeros(3)
         v_b = rot_sb.T @ v_s
         gain = 0.0 if self.lapse_s > 0 else p.force_gain_mps_per_n
         port = -gain * deadband(self.seen[:2], self.deadband_n) + self.leak * v_b[:2]
-        if self.jerk_s > 0:  # the whole shaft shifts: tip and port move together
+        if self.jerk_s > 0 and self.jerk_arm == "right":  # the whole shaft shifts
             port = port + self.jerk_v
             v_b = v_b + np.array([*self.jerk_v, 0.0]) * p.v1_jerk_tip
         return pivot_twist(v_b, -port, float(state[_DEPTH["right"]]), 1.0)
 
     def _left(self, state: Array, rot_sb: Array) -> Array:
         self.eye._seen = self.seen  # the loads it has seen
-        return self.eye._left(state, rot_sb)
+        twist = self.eye._left(state, rot_sb)
+        if self.jerk_s > 0 and self.jerk_arm == "left":  # the port is dragged, the tip stays
+            depth = max(float(state[_DEPTH["left"]]), 0.003)
+            twist[3] += self.jerk_v[1] / depth
+            twist[4] -= self.jerk_v[0] / depth
+        return twist
 
     def intentions(self, obs: Obs, cruise: float) -> Hands:
         state = obs["observation.state"].astype(float)

@@ -28,6 +28,8 @@ class PostureProfile:
     """Port velocity per newton of (seen) sclera force: the surgeon's slow correction."""
     approach_gain_per_s: float = 3.0
     """Tip speed = min(cruise, gain * distance to the target)."""
+    v1_approach_gain_per_s: float = 2.0
+    """[E] the same in v1 (it slows into each waypoint: no overshoot onto the retina)."""
     speed_wobble: float = 0.15
     """Relative std of the slow (0.5 s) variation of the cruise speed."""
     pedal_press: float = 0.85
@@ -56,7 +58,7 @@ class PostureProfile:
     hand_stiffness_npm: float = 300.0
     """BMAC: tremor displacement -> tremor force on the handle."""
     # --- v1 only (world="v1", sherlearn.teleop.operators.human); v0 never reads these
-    v1_bandwidth_hz: float = 2.0
+    v1_bandwidth_hz: float = 4.0
     """[E] corner of the low-pass on the intentions (voluntary movement is under ~2 Hz)."""
     v1_leak_scale: float = 0.6
     """[E] v1 pivot leak = this x ``pivot_leak`` (x the operator's skill, day and trial)."""
@@ -67,13 +69,18 @@ class PostureProfile:
     v1_lapse_per_s: float = 0.05
     """[E] rate of attention lapses (its load correction stops) [1/s]."""
     v1_lapse_s: tuple[float, float] = (0.8, 2.0)
-    v1_jerk_per_s: float = 0.04
+    v1_jerk_per_s: float = 0.06
     """[E] rate of fast un-pivoted moves (the whole shaft shifts) [1/s]."""
-    v1_jerk_s: tuple[float, float] = (0.15, 0.35)
-    v1_jerk_mps: tuple[float, float] = (2e-3, 5e-3)
+    v1_jerk_s: tuple[float, float] = (0.2, 0.4)
+    v1_jerk_mps: tuple[float, float] = (5e-3, 15e-3)
     """[E] speed of the shaft at the port in such a move [m/s]."""
+    v1_jerk_left: float = 0.35
+    """[E] share of those moves made by the left (non-dominant) hand."""
     v1_jerk_tip: float = 0.3
     """[E] fraction of that move that the tip makes too."""
+    v1_turn_dps: float = 3.0
+    """[E] the fastest the left hand turns the eye [deg/s] (slow enough that the right tip,
+    a reaction delay behind, keeps its gap to the turning retina)."""
     day_sd: float = 0.15
     """[E] log-normal SD of the per-day factor on the leak, dead band, lapse and jerk rates."""
     trial_sd: float = 0.12
@@ -92,7 +99,7 @@ STANDING = PostureProfile(
     "standing", tremor_rms_m=182e-6, reaction_delay_s=0.2, pivot_leak=0.75,
     force_gain_mps_per_n=0.015, speed_wobble=0.25, pedal_wobble=0.08,
     pedal_lapse_per_s=(0.04, 0.12), engage_jerk=0.4, reorient_m=(1.0e-3, 3.2e-3),
-    v1_lapse_per_s=0.08, v1_jerk_per_s=0.08,
+    v1_lapse_per_s=0.08, v1_jerk_per_s=0.12, v1_jerk_mps=(8e-3, 20e-3),
 )
 
 
