@@ -104,11 +104,14 @@ def run(policy_name: str, seeds: list[int], safety: str) -> list[dict[str, Any]]
         obs, info = env.reset(seed=seed)
         policy: Any = ScriptedSurgeon() if policy_name == "scripted" else EyeTurner(env)
         t0, done, peak = time.perf_counter(), False, {a: 0.0 for a in ARMS}
+        depths: list[float] = []
         while not done:
             obs, _, term, trunc, info = env.step(policy(obs))
             done = term or trunc
             for a in ARMS:
                 peak[a] = max(peak[a], float(np.linalg.norm(info["true_sclera_force"][a])))
+            if env.task.trial.state.index > 0:  # after the first waypoint (the intersection)
+                depths.append(env.sim.reading("right").insertion_depth)
         rep = env.task.report()
         out.append({"seed": seed, "success": info["success"], "time_s": info["time_s"],
                     "progress": rep["progress"], "pins": rep["pins_touched"],
@@ -117,6 +120,8 @@ def run(policy_name: str, seeds: list[int], safety: str) -> list[dict[str, Any]]
                     "retina_contacts": rep["retina_contacts"],
                     "max_eye_rot_deg": math.degrees(rep["max_eye_rotation_rad"]),
                     "peak_mN": {a: round(1e3 * peak[a]) for a in ARMS},
+                    "depth_mm": (round(1e3 * min(depths), 1), round(1e3 * max(depths), 1))
+                    if depths else None,
                     "wall_s": time.perf_counter() - t0})
     env.close()
     return out

@@ -17,6 +17,7 @@ from sherlearn.env.layout import (
     LayoutConfig,
     generate_layout,
     hover_radius,
+    layout_wrist_needed,
     pin_depths,
     polar_angle,
     rotation_needed,
@@ -55,6 +56,8 @@ def test_layouts_need_10_to_15_deg_and_several_mm_of_depth() -> None:
         assert min(need.values()) == 0.0  # one pin in view at rest
         depths = pin_depths(lay, EYE, hover_radius(EYE))
         spans.append(max(depths.values()) - min(depths.values()))
+        # the right SHER reaches every waypoint through its port, inside its +-30 deg wrist
+        assert layout_wrist_needed(lay, EYE, CFG.view_margin_rad) <= CFG.max_wrist_rad
     far_deg = np.degrees(far)
     assert far_deg.min() >= 10.0 and far_deg.max() <= 12.5 + 1e-9
     assert far_deg.max() + math.degrees(VIEW_MARGIN_RAD) < math.degrees(EYE.safe_rotation_rad)
@@ -78,6 +81,19 @@ def test_layout_geometry() -> None:
         assert abs(trunk[len(trunk) // 2] @ n / np.linalg.norm(n)) > 1e-4
     same = generate_layout(np.random.default_rng(7), EYE)
     assert all(np.array_equal(same.trunks[v], lay.trunks[v]) for v in VESSELS)
+
+
+def test_wrist_geometry_matches_the_kinematics() -> None:
+    """wrist_angle_needed inverts the SHER's shaft direction (sherlearn.kinematics)."""
+    from sherlearn.env.layout import right_port_eye, wrist_angle_needed
+    from sherlearn.kinematics import SherKinematics
+    from sherlearn.params import ROBOTS
+
+    kin = SherKinematics.from_params(ROBOTS["right"])
+    for yaw, pitch in ((0.2, 0.1), (-0.3, 0.0), (0.1, -0.25)):
+        shaft = kin.forward(np.array([0.0, 0.0, 0.0, yaw, pitch]))[:3, 2]
+        p = right_port_eye(EYE) + 0.02 * shaft
+        assert wrist_angle_needed(p, np.zeros(3), EYE) == pytest.approx(max(abs(yaw), abs(pitch)))
 
 
 def test_view_geometry() -> None:

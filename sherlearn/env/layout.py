@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.env.task import HOVER_GAP_M
-from sherlearn.params import EyeParams
+from sherlearn.params import SHER_2_1, EyeParams, SherParams
 from sherlearn.robot.sim.pair import VESSELS
 
 Array = NDArray[np.float64]
@@ -64,8 +64,19 @@ class LayoutConfig:
     """[E] the fourth pin lies this far inside the view at zero rotation."""
     intersection_polar_max_rad: float = math.radians(3.0)
     """[E] the intersection lies within this of the posterior pole."""
-    azimuth_jitter_rad: float = math.radians(20.0)
-    """[E] each vessel's direction: quadrants of a random base azimuth, +- this."""
+    azimuths_rad: tuple[float, ...] = (0.0, math.radians(135.0), math.pi, math.radians(225.0))
+    """[E] the vessels' directions from the intersection, azimuth about the visual axis from the
+    right port's side (+x): one towards the right port, three fanned across the far side. The
+    right tool reaches through its port only there: a vessel towards +-y (a 45-90 deg azimuth)
+    needs more than the SHER's +-30 deg of yaw (:func:`wrist_angle_needed`)."""
+    azimuth_jitter_rad: float = math.radians(10.0)
+    """[E] each direction +- this; which colour runs where is random."""
+    max_wrist_rad: float = math.radians(25.0)
+    """[E] layouts are redrawn until the right tool reaches every waypoint (at the eye rotation
+    its vessel needs) with its yaw and pitch within this of home: 5 deg inside the SHER's +-30."""
+    view_margin_rad: float = math.radians(1.5)
+    """[E] how far inside the view edge the planned eye rotation brings a vessel's pin (the
+    farthest pin then needs at most 12.5 + 1.5 = 14 deg, under the 15 deg safe rotation)."""
     bow_rad: tuple[float, float] = (0.04, 0.12)
     """[E] sideways bow of a vessel (unit-sphere displacement at its middle): a curved vessel."""
     branch_length_m: tuple[float, float] = (0.0015, 0.003)
@@ -179,15 +190,14 @@ def _draw(rng: np.random.Generator, eye: EyeParams, cfg: LayoutConfig) -> Vessel
     r = eye.retina_radius_m
     centre = _unit(float(rng.uniform(0.0, cfg.intersection_polar_max_rad)),
                    float(rng.uniform(0.0, 2.0 * math.pi)))
-    phi0 = float(rng.uniform(0.0, 2.0 * math.pi))
     polars = _pin_polars(rng, cfg)
-    slots = rng.permutation(4)  # which quadrant gets the far, mid, near and inside pin
-    colours = rng.permutation(len(VESSELS))  # which colour runs in which quadrant
+    slots = rng.permutation(4)  # which direction gets the far, mid, near and inside pin
+    colours = rng.permutation(len(VESSELS))  # which colour runs in which direction
     trunks: dict[str, Array] = {}
     branches: dict[str, Array] = {}
     for q in range(4):
         colour = VESSELS[int(colours[q])]
-        phi = phi0 + q * math.pi / 2 + float(rng.uniform(-1.0, 1.0)) * cfg.azimuth_jitter_rad
+        phi = cfg.azimuths_rad[q] + float(rng.uniform(-1.0, 1.0)) * cfg.azimuth_jitter_rad
         end = _unit(polars[int(np.flatnonzero(slots == q)[0])], phi)
         bow = float(rng.uniform(*cfg.bow_rad)) * float(rng.choice([-1, 1]))
         unit = _trunk(centre, end, bow, 0.3 * bow * float(rng.uniform(-1, 1)),
@@ -217,15 +227,68 @@ def hover_radius(eye: EyeParams) -> float:
     return eye.retina_radius_m - eye.tip_radius_m - HOVER_GAP_M
 
 
+def rotation_matrix(rotvec: Array) -> Array:
+    """(3, 3) rotation of a rotation vector (axis * angle)."""
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return np.eye(3)
+    quat, mat = np.zeros(4), np.zeros(9)
+    mujoco.mju_axisAngle2Quat(quat, rotvec / angle, angle)
+    mujoco.mju_quat2Mat(mat, quat)
+    return mat.reshape(3, 3)
+
+
+def wrist_angle_needed(p_eye: Array, rotvec: Array, eye: EyeParams,
+                       robot: SherParams = SHER_2_1) -> float:
+    """How far from home (the larger of |yaw| and |pitch|) the right SHER's wrist must turn for
+    its shaft to pass through its port and reach ``p_eye``, the eye turned by ``rotvec`` [rad].
+
+    The right robot's base is the world frame (scene.xml's right_mount) and its shaft points
+    along Rz(yaw) Ry(pitch + pi + tilt) z (sherlearn.kinematics): direction
+    (-sin t cos yaw, -sin t sin yaw, -cos t) with t = tilt + pitch, either sign of t."""
+    rot = rotation_matrix(rotvec)
+    d = rot @ (p_eye - right_port_eye(eye))
+    d = d / float(np.linalg.norm(d))
+    tilt = math.atan2(math.hypot(float(d[0]), float(d[1])), -float(d[2]))
+    tau = robot.tool_tilt_rad
+    one = max(abs(math.atan2(-float(d[1]), -float(d[0]))), abs(tilt - tau))
+    other = max(abs(math.atan2(float(d[1]), float(d[0]))), abs(-tilt - tau))
+    return min(one, other)
+
+
+def planned_rotation(layout: VesselLayout, vessel: str, margin_rad: float) -> Array:
+    """The eye rotation (world rotation vector from rest) that brings ``vessel``'s pin
+    ``margin_rad`` inside the view: what an operator holds while on that vessel."""
+    return rotation_to_view(layout.pin(vessel), layout.view_half_angle_rad, margin_rad)
+
+
+def layout_wrist_needed(layout: VesselLayout, eye: EyeParams, margin_rad: float) -> float:
+    """The most wrist angle (:func:`wrist_angle_needed`) any waypoint of ``layout`` needs, each
+    vessel at its planned rotation, the intersection at rest [rad]."""
+    scale = hover_radius(eye) / layout.radius_m
+    worst = wrist_angle_needed(layout.intersection * scale, np.zeros(3), eye)
+    for v, trunk in layout.trunks.items():
+        rv = planned_rotation(layout, v, margin_rad)
+        worst = max(worst, max(wrist_angle_needed(p * scale, rv, eye) for p in trunk))
+    return worst
+
+
+def _feasible(layout: VesselLayout, eye: EyeParams, cfg: LayoutConfig) -> bool:
+    depths = pin_depths(layout, eye, hover_radius(eye))
+    if max(depths.values()) - min(depths.values()) < cfg.min_depth_range_m:
+        return False
+    return layout_wrist_needed(layout, eye, cfg.view_margin_rad) <= cfg.max_wrist_rad
+
+
 def generate_layout(rng: np.random.Generator, eye: EyeParams, cfg: LayoutConfig | None = None
                     ) -> VesselLayout:
     """A layout drawn from ``rng``, redrawn until the pins' depths span
-    ``cfg.min_depth_range_m`` (at most 50 draws; the last one otherwise)."""
+    ``cfg.min_depth_range_m`` and the right tool reaches every waypoint within
+    ``cfg.max_wrist_rad`` (at most 200 draws; the last one otherwise)."""
     cfg = cfg or LayoutConfig()
     layout = _draw(rng, eye, cfg)
-    for _ in range(49):
-        depths = pin_depths(layout, eye, hover_radius(eye))
-        if max(depths.values()) - min(depths.values()) >= cfg.min_depth_range_m:
+    for _ in range(199):
+        if _feasible(layout, eye, cfg):
             break
         layout = _draw(rng, eye, cfg)
     return layout

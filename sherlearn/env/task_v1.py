@@ -31,7 +31,7 @@ from sherlearn.env.layout import (
     SceneLayout,
     VesselLayout,
     generate_layout,
-    rotation_to_view,
+    planned_rotation,
     view_angle,
 )
 from sherlearn.env.task import REACH_TOL_M, Array, SimTask, TrialState, VesselTrial
@@ -42,9 +42,8 @@ V1_TIME_LIMIT_S = 120.0
 """[E] v1's episode length: the paper's trials take 21.6-27.5 s on average (SD up to 17 s) on a
 layout whose vessels are ~4 mm long; v1's are ~8 mm, out and back, with eye turns between
 vessels, so about twice the path and time, with the same margin v0's 60 s gives."""
-VIEW_MARGIN_RAD = math.radians(1.5)
-"""[E] how far inside the view edge :meth:`SimTaskV1.view_rotation_needed` aims a pin
-(the farthest pin then needs at most 12.5 + 1.5 = 14 deg, under the 15 deg safe rotation)."""
+VIEW_MARGIN_RAD = LayoutConfig().view_margin_rad
+"""How far inside the view edge :meth:`SimTaskV1.view_rotation_needed` aims a pin by default."""
 
 
 @dataclass
@@ -52,7 +51,7 @@ class ViewTrialState(TrialState):
     """v0's trial state and what the view rule adds."""
 
     pins_out_of_view: list[str] = field(default_factory=list)  # touched while out of view
-    view_blocked_ticks: int = 0  # ticks the tip was at its target but the target out of view
+    view_blocked_ticks: int = 0  # ticks at the target (or touching its pin) but out of view
     max_eye_rotation_rad: float = 0.0
 
 
@@ -131,6 +130,9 @@ class ViewTrial(VesselTrial):
             reached = math.sqrt(float(off @ off)) < REACH_TOL_M
             if wp.is_pin:
                 reached = wp.vessel in s.pins_touched
+                if not reached and truth.pin_penetration[VESSELS.index(wp.vessel)] > 0.0:
+                    s.view_blocked_ticks += 1  # touching its pin, but out of view
+                    ev["out_of_view"] = 1.0
             elif reached and not self.in_view(rot, wp.eye_pos):
                 s.view_blocked_ticks += 1
                 ev["out_of_view"] = 1.0
@@ -154,8 +156,7 @@ class ViewTrial(VesselTrial):
         wp = self.current()
         if wp.vessel is None:
             return np.zeros(3)
-        return rotation_to_view(self._require_layout().pin(wp.vessel), self.half_angle,
-                                margin_rad)
+        return planned_rotation(self._require_layout(), wp.vessel, margin_rad)
 
 
 class SimTaskV1(SimTask):
