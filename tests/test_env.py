@@ -110,6 +110,7 @@ def test_task_version_is_a_config_field() -> None:
     try:
         assert v1.time_limit_s == EnvConfig(version="v1").episode_s > 60.0
         assert v1.sim.params.eye == EnvConfig(version="v1").plant().eye
+        assert v1.sim.params.port.model == "surgical"
     finally:
         v1.close()
     v0 = make_env(time_limit_s=1.0)

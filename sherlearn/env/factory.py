@@ -91,11 +91,7 @@ class EnvConfig:
         """The simulated plant: ``params``, else v0's ``AllParams()`` or v1's surgical one."""
         if self.params is not None:
             return self.params
-        surgical = getattr(AllParams, "surgical", None)  # W1's plant, once it has landed
-        if self.version == "v1" and surgical is not None:
-            plant: AllParams = surgical()
-            return plant
-        return AllParams()
+        return AllParams.surgical() if self.version == "v1" else AllParams()
 
 
 def make_backend(config: EnvConfig) -> RobotBackend:
