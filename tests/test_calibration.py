@@ -135,6 +135,24 @@ def test_reallog_agent_is_registered() -> None:
         parse_agent("reallog:x")
 
 
+def test_fit_moves_the_amplitudes_towards_the_logs() -> None:
+    from dataclasses import replace
+
+    from sherlearn.calibration.fit import FITTED, fit_profile, parse_overrides
+    from sherlearn.errors import ConfigError
+    from sherlearn.teleop.operators.single_hand import SingleHandProfile
+
+    assert parse_overrides(["sweep_m=0.001", "pedal=0.6"]) == {"sweep_m": 0.001, "pedal": 0.6}
+    for bad in ("sweep_m", "nope=1", "sweep_m=x", "insert_s=1"):
+        with pytest.raises(ConfigError):
+            parse_overrides([bad])
+    weak = replace(SingleHandProfile(), sweep_m=0.3e-3, misalign_rad=0.04)
+    real = real_summaries([], None)
+    fitted, history = fit_profile(real, weak, trials=1, plant="v0", rounds=2)
+    assert len(history) == 2 and set(history[0]["params"]) == set(FITTED)
+    assert fitted.sweep_m > weak.sweep_m and fitted.misalign_rad > weak.misalign_rad
+
+
 # ---------------------------------------------------------------- the command
 def test_calibrate_help_and_two_trials(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from sherlearn.cli import main
@@ -142,9 +160,10 @@ def test_calibrate_help_and_two_trials(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["calibrate", "--help"]) == 0
     assert "--paper-trials" in capsys.readouterr().out
     rc = main(["calibrate", "--trials", "2", "--skip-paper", "--plant", "v0",
-               "--output", str(tmp_path)])
+               "--set", "pedal=0.75", "--output", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0 and "per-trial max" in out and ("PASS" in out or "FAIL" in out)
     doc = json.loads((tmp_path / "calibration.json").read_text())
     assert doc["trials"] == 2 and len(doc["real_log_condition"]) == 8
+    assert doc["operator"]["pedal"] == 0.75 and doc["fit"] == []
     assert (tmp_path / "calibration.png").stat().st_size > 10_000

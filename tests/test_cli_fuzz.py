@@ -350,6 +350,7 @@ CALIBRATE_CASES: list[tuple[list[str], str]] = [
     (["calibrate", "--trials", "0"], "--trials"), (["calibrate", "--paper-trials", "-1"],
                                                    "--paper-trials"),
     (["calibrate", "--plant", "v9"], "--plant"), (["calibrate", "--seed", "-3"], "--seed"),
+    (["calibrate", "--set", "nope=1", "--skip-paper"], "--set"),
 ]
 """``sherlearn calibrate`` (tests/test_calibration.py)."""
 

@@ -27,6 +27,10 @@ LABELS = {
     "duration_s": "trial length, s",
 }
 
+FITTED_STATS = ("in_eye_mean_mN", "max_mN")
+"""The statistics the real-log operator's two amplitudes are fitted to (calibration.fit);
+every other row is a prediction."""
+
 DOCUMENTED: dict[str, tuple[float, float]] = {
     "max_mN": (310.0, 43.0), "in_eye_mean_mN": (92.0, 19.0), "pct_over_120mN": (25.0, 9.0),
     "dfdt_p95_mNps": (354.0, 75.0), "dfdt_max_mNps": (1500.0, 330.0),
@@ -115,12 +119,14 @@ def _pm(s: Summary, digits: int) -> str:
 
 def table_text(rows: Sequence[Row]) -> str:
     """The rows as a fixed-width text table."""
-    head = ("statistic", "real logs", "sim", "accept", "mean", "trials in")
+    head = ("statistic", "real logs", "sim", "", "accept", "mean", "trials in")
     lines = [head]
     for r in rows:
         d = 2 if r.key in ("force_depth_r", "in_eye_frac") else 0
         k = f"{r.inside}/{r.sim.n}" if r.verdict else ""
-        lines.append((LABELS[r.key], _pm(r.real, d), _pm(r.sim, d), r.bar, r.verdict, k))
+        role = "fitted" if r.key in FITTED_STATS else "input" if r.key == "duration_s" \
+            else "predicted"
+        lines.append((LABELS[r.key], _pm(r.real, d), _pm(r.sim, d), role, r.bar, r.verdict, k))
     widths = [max(len(x[i]) for x in lines) for i in range(len(head))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(x, widths, strict=True)).rstrip()
                      for x in lines)

@@ -38,6 +38,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--plant", choices=("surgical", "v0"), default="surgical",
                    help="the simulated plant (default surgical: AllParams.surgical())")
     p.add_argument("--seed", type=seed, default=0, help="seed of the simulated surgeons")
+    p.add_argument("--fit", action="store_true",
+                   help="first refit the operator's two amplitudes on this plant (misalign_rad "
+                   "to the in-eye mean, sweep_m to the mean per-trial max; the other rows are "
+                   "then predictions)")
+    p.add_argument("--fit-trials", type=positive_int, default=10,
+                   help="trials per fitting round (default 10; up to 4 rounds)")
+    p.add_argument("--set", action="append", default=None, metavar="NAME=VALUE",
+                   help="change one number of the real-log operator (SingleHandProfile), "
+                   "e.g. --set sweep_m=0.0013; repeatable")
     p.add_argument("--data", type=Path, default=None,
                    help="the real data folder (default $SHERLEARN_DATA or ../shared/data)")
     p.add_argument("--output", type=Path, default=Path("outputs/calibrate"),
@@ -54,6 +63,29 @@ def _bar(total: int, desc: str) -> Any:
     return tqdm(total=total, desc=desc, leave=False, file=sys.stderr)
 
 
+def _profile(args: argparse.Namespace, real: dict[str, Any]) -> tuple[Any, list[Any]]:
+    """The operator's profile: the defaults, ``--set`` changes, then ``--fit``."""
+    from dataclasses import replace
+
+    from sherlearn.calibration.fit import fit_profile, parse_overrides
+    from sherlearn.teleop.operators.single_hand import SingleHandProfile
+
+    profile = replace(SingleHandProfile(), **parse_overrides(args.set))
+    if not args.fit:
+        return profile, []
+    bar = _bar(4 * args.fit_trials, "fitting")
+    try:
+        profile, history = fit_profile(real, profile, args.fit_trials, args.seed, args.plant,
+                                       progress=lambda k: bar.update(1))
+    finally:
+        bar.close()
+    for h in history:
+        print(f"fit round {h['round']}: " + ", ".join(
+            f"{p} {v:.4g} -> {s} {h['sim'][s]:.0f} (real {h['real'][s]:.0f})"
+            for (p, v), s in zip(h["params"].items(), h["sim"], strict=True)))
+    return profile, history
+
+
 def real_log_table(args: argparse.Namespace) -> tuple[list[Any], dict[str, Any]]:
     """Table 1 rows and the traces behind them."""
     from sherlearn.calibration import compare, reallog, sim
@@ -61,14 +93,17 @@ def real_log_table(args: argparse.Namespace) -> tuple[list[Any], dict[str, Any]]
     data = args.data or reallog.default_data_dir()
     logs = reallog.read_robot_logs(data) if (data / reallog.ROBOT_LOGS).is_dir() else []
     force_log = reallog.read_force_log(data)
+    real = compare.real_summaries(logs, force_log)
+    profile, history = _profile(args, real)
     bar = _bar(args.trials, "real-log condition")
     try:
         traces = sim.run_trials(args.trials, seed=args.seed, plant=args.plant,
-                                progress=lambda k: bar.update(1))
+                                progress=lambda k: bar.update(1), profile=profile)
     finally:
         bar.close()
-    rows = compare.compare(compare.real_summaries(logs, force_log), traces)
-    return rows, {"logs": logs, "force_log": force_log, "sim": traces, "data": data}
+    rows = compare.compare(real, traces)
+    return rows, {"logs": logs, "force_log": force_log, "sim": traces, "data": data,
+                  "profile": profile, "fit": history}
 
 
 def paper_table(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -119,9 +154,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"Real-log condition: one hand, cooperative, no force control, safety off; "
           f"{args.trials} simulated trials on the {sim.plant_name(args.plant)} plant vs {src}")
     print(compare.table_text(rows))
+    from dataclasses import asdict
+
     doc: dict[str, Any] = {"plant": sim.plant_name(args.plant), "seed": args.seed,
                            "trials": args.trials, "real_logs": n_logs,
-                           "real_log_condition": [r.to_dict() for r in rows]}
+                           "real_log_condition": [r.to_dict() for r in rows],
+                           "operator": asdict(got["profile"]), "fit": got["fit"]}
     if not args.skip_paper:
         prow, extra = paper_table(args)
         print(f"\nThe paper's table: {args.paper_trials} simulated trials per condition, "

@@ -65,10 +65,9 @@ class SingleHandProfile:
     third outside the eye; the sim's retina is ~22 mm along the shaft from the port."""
     insert_s: Range = (4.5, 6.5)
     """[I] insertion time (logs: force rising over ~4-6 s)."""
-    misalign_rad: float = 0.11
-    """[F] angle between the hand's insertion line and the shaft, mean (fitted on the surgical
-    plant: the force on reaching depth, ~120-130 mN as the logs before their peak and as
-    smoothed001.csv's 122 mN at 20-24 mm)."""
+    misalign_rad: float = 0.13
+    """[F] angle between the hand's insertion line and the shaft, mean: fitted to the logs'
+    in-eye mean (90 mN) on the surgical plant (``sherlearn calibrate --fit``)."""
     drift_dir_rad: float = 0.0
     """[E] direction of that sideways drift in {B} (the logs' stages move the same way trial
     after trial: one surgeon, one habit); NaN: drawn once per surgeon from its seed. The
@@ -82,9 +81,9 @@ class SingleHandProfile:
     per-trial max, 43 mN)."""
     hold_s: Range = (0.3, 1.0)
     """[I] at depth before the work move."""
-    sweep_m: float = 1.3e-3
-    """[F] lateral tip move of the work at depth, mean (fitted on the surgical plant: the mean
-    per-trial max, 310 mN)."""
+    sweep_m: float = 1.12e-3
+    """[F] lateral tip move of the work at depth, mean: fitted to the logs' mean per-trial max
+    (310 mN) on the surgical plant (``sherlearn calibrate --fit``)."""
     sweep_sd: float = 0.12
     """[F] its per-trial relative spread (log-normal; see misalign_sd)."""
     sweep_turn_rad: float = 0.5
