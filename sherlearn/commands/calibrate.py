@@ -70,7 +70,8 @@ def _profile(args: argparse.Namespace, real: dict[str, Any]) -> tuple[Any, list[
     from sherlearn.calibration.fit import fit_profile, parse_overrides
     from sherlearn.teleop.operators.single_hand import SingleHandProfile
 
-    profile = replace(SingleHandProfile(), **parse_overrides(args.set))
+    changes: dict[str, Any] = parse_overrides(args.set)
+    profile = replace(SingleHandProfile(), **changes)
     if not args.fit:
         return profile, []
     bar = _bar(4 * args.fit_trials, "fitting")
