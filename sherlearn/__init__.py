@@ -12,7 +12,8 @@ sherlearn.env (one environment over any backend, make_env) -> sherlearn.record (
 -> sherlearn.train -> a policy -> sherlearn.evaluate, sherlearn.metrics, sherlearn.report. The
 limits and the control rate are stated once, in sherlearn.params.
 
-Importing it registers ``sherlearn/VesselFollowing-v0`` with gymnasium: at once if gymnasium
+Importing it registers ``sherlearn/VesselFollowing-v0`` (and ``-v1``, the generated layouts
+of :mod:`sherlearn.env.task_v1`) with gymnasium: at once if gymnasium
 is already imported, else the moment gymnasium's registry is (an import hook that registers
 the id by its entry-point string and removes itself), so ::
 

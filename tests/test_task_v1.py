@@ -209,3 +209,17 @@ def test_an_eye_turning_strategy_succeeds() -> None:
     assert info["success"], rep
     assert math.degrees(rep["max_eye_rotation_rad"]) > 10.0
     assert rep["max_eye_rotation_rad"] < EYE.safe_rotation_rad
+
+
+def test_import_sherlearn_registers_v1_by_name() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys, sherlearn, gymnasium as gym\n"
+            f"spec = gym.spec({ENV_ID_V1!r})\n"
+            "assert spec.entry_point == 'sherlearn.env.factory:gym_entry', spec\n"
+            "assert spec.kwargs == {'version': 'v1'}, spec.kwargs\n"
+            "assert 'sherlearn.env.factory' not in sys.modules\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
