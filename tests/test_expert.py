@@ -1,5 +1,6 @@
-"""The scripted expert: succeeds, moves smoothly (band-limited), loads the sclera like a human
-(tens of mN, not 3), and turns the eye with the left hand towards the target."""
+"""The scripted expert on v1: succeeds (every pin touched in view), moves smoothly
+(band-limited), loads the sclera like a human (tens of mN, not 3), and turns the eye with the
+left hand (both tools carried with the eye) so that each pin comes into view."""
 
 from concurrent.futures import ProcessPoolExecutor
 
@@ -18,7 +19,7 @@ def one(seed: int) -> tuple[bool, float, float, float, float]:
 
     acts: list[np.ndarray] = []
     expert = make_agent(parse_agent("expert"), seed=seed)
-    tr = run_episode(make_env(safety="barrier"), expert, seed=seed,
+    tr = run_episode(make_env(safety="barrier", version="v1"), expert, seed=seed,
                      on_frame=lambda f, i: acts.append(f["action"].copy()))
     f = np.asarray(tr.true_sclera_force)
     fr, fl = np.hypot(f[:, 0], f[:, 1]), np.hypot(f[:, 2], f[:, 3])
@@ -33,7 +34,7 @@ def test_expert_succeeds_smoothly_with_human_range_forces() -> None:
     assert min(r[1] for r in results) >= 0.90  # 90 % of the command power under 5 Hz
     assert min(r[2] for r in results) > 0.015  # the right tool loads the sclera (not 3 mN)
     assert max(r[3] for r in results) <= 0.120  # barrier mode
-    assert min(r[4] for r in results) > 0.020  # the left hand turns the eye
+    assert min(r[4] for r in results) > 0.015  # the left hand turns the eye (and holds it)
 
 
 def test_power_below_and_filters() -> None:

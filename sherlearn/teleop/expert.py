@@ -82,9 +82,9 @@ class ExpertConfig:
     """[E] load it does not correct (it cannot see it): 40 mN."""
     force_gain_mps_per_n: float = 0.02
     """[E] port velocity per newton beyond the dead band: 100 mN -> 2 mm/s (slow)."""
-    view_half_angle_rad: float = math.radians(9.0)
-    """[E] the target is in view within this angle of the visual axis, seen from the eye centre
-    (aim: 2 deg inside it)."""
+    view_half_angle_rad: float = math.radians(35.0)
+    """The target is in view within this angle of the visual axis, seen from the eye centre
+    (aim: 2 deg inside it): v1's view rule, sherlearn.env.layout.LayoutConfig [E] there."""
     turn_rate_radps: float = math.radians(6.0)
     """[E] the fastest the left hand turns the eye."""
     turn_force_cap_n: float = 0.10
@@ -132,14 +132,16 @@ class ScriptedExpert:
         self._seen = np.zeros(4)
         self._k_seen = 1.0 - math.exp(-dt / c.perception_tau_s)
         self.turning = False
+        self._excess = 0.0
 
     def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         state = obs["observation.state"].astype(float)
         pose = obs["observation.tip_pose"].astype(float)
         self._seen += self._k_seen * (obs["observation.sclera_force"].astype(float) - self._seen)
         rots = {"right": quat_to_rot(pose[3:7]), "left": quat_to_rot(pose[10:14])}
-        right = self._right(state, rots["right"])
-        left = self._left(state, rots["left"])
+        omega = self.turn_omega(state)
+        right = self._right(state, rots["right"]) + self.rigid(state, "right", rots["right"], omega)
+        left = self.hold_left(state) + self.rigid(state, "left", rots["left"], omega)
         return self._cmd.step(np.concatenate([right, left])).astype(F32)
 
     def _right(self, state: Array, rot_sb: Array) -> Array:
@@ -168,27 +170,37 @@ class ScriptedExpert:
         ang = math.atan2(s, float(u @ pole))
         return ang, (ax / s if s > 1e-9 else np.zeros(3))
 
-    def _left(self, state: Array, rot_sb: Array) -> Array:
+    def turn_omega(self, state: Array) -> Array:
+        """The eye rotation rate (world) the hands make: towards bringing the target 2 deg
+        inside the view, while the loads it sees stay under ``turn_force_cap_n``."""
         c = self.config
         ang, axis = self.target_angle(state)
-        seen = self._seen[2:]
         excess = ang - (c.view_half_angle_rad - math.radians(2.0))
-        load = float(np.linalg.norm(seen))
+        load = float(np.max(np.hypot(self._seen[0::2], self._seen[1::2])))
         self.turning = excess > 0 and load < c.turn_force_cap_n
-        depth = float(state[_DEPTH["left"]])
-        if self.turning:
-            rate = min(c.turn_rate_radps, 2.0 * excess)
-            tip_w = self.setup.to_world("left", state[_TIP["left"]:_TIP["left"] + 3])
-            shaft_w = self.setup.rot("left") @ rot_sb[:, 2]
-            port_w = tip_w - depth * shaft_w
-            v_w = rate * np.cross(axis, port_w)
-            port_b = rot_sb.T @ (self.setup.rot("left").T @ v_w)
-            return pivot_twist(np.zeros(3), -port_b[:2], depth, 1.0)
-        # hold the eye where it is while the target is in view (no reflex); let it relax only
-        # once the target is well inside the view (3 deg of hysteresis)
+        self._excess = excess
+        return axis * min(c.turn_rate_radps, 2.0 * excess) if self.turning else np.zeros(3)
+
+    def rigid(self, state: Array, arm: str, rot_sb: Array, omega_w: Array) -> Array:
+        """Body twist that carries ``arm``'s tool with the eye turning at ``omega_w`` about its
+        centre (tip and port together, so both ports push the eye; no roll on a SHER)."""
+        if not np.any(omega_w):
+            return np.zeros(6)
+        r = self.setup.rot(arm)
+        tip_w = self.setup.to_world(arm, state[_TIP[arm]:_TIP[arm] + 3])
+        v_b = rot_sb.T @ (r.T @ np.cross(omega_w, tip_w))
+        w_b = rot_sb.T @ (r.T @ omega_w)
+        w_b[2] = 0.0
+        return np.concatenate([v_b, w_b])
+
+    def hold_left(self, state: Array) -> Array:
+        """The left hand holds the eye where it is while the target is in view (no reflex) and
+        lets it relax only once the target is well inside (3 deg of hysteresis)."""
+        c = self.config
+        excess = self._excess
         band = c.turn_force_cap_n if excess > -math.radians(3.0) else c.deadband_n
-        relax = -c.force_gain_mps_per_n * deadband(seen, band)
-        return pivot_twist(np.zeros(3), -relax, depth, 1.0)
+        relax = -c.force_gain_mps_per_n * deadband(self._seen[2:], band)
+        return pivot_twist(np.zeros(3), -relax, float(state[_DEPTH["left"]]), 1.0)
 
 
 def power_below(actions: NDArray[np.floating], dt_s: float, f_hz: float = 5.0,

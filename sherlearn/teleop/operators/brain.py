@@ -44,7 +44,8 @@ def env_world(env: Any) -> str:
         v = getattr(obj, "version", None)
         if isinstance(v, str):
             return "v1" if v == "v1" else "v0"
-    return "v0"
+    report = getattr(getattr(env, "task", None), "report", None)
+    return "v1" if callable(report) and report().get("version") == "v1" else "v0"
 
 
 class OUProcess:

@@ -105,9 +105,8 @@ class HumanBrain:
             v_b = v_b + np.array([*self.jerk_v, 0.0]) * p.v1_jerk_tip
         return pivot_twist(v_b, -port, float(state[_DEPTH["right"]]), 1.0)
 
-    def _left(self, state: Array, rot_sb: Array) -> Array:
-        self.eye._seen = self.seen  # the loads it has seen
-        twist = self.eye._left(state, rot_sb)
+    def _left(self, state: Array, rot_sb: Array, omega: Array) -> Array:
+        twist = self.eye.hold_left(state) + self.eye.rigid(state, "left", rot_sb, omega)
         if self.jerk_s > 0 and self.jerk_arm == "left":  # the port is dragged, the tip stays
             depth = max(float(state[_DEPTH["left"]]), 0.003)
             twist[3] += self.jerk_v[1] / depth
@@ -121,8 +120,11 @@ class HumanBrain:
         rots = {"right": quat_to_rot(pose[3:7]), "left": quat_to_rot(pose[10:14])}
         self.seen += self.k_seen * (force - self.seen)
         self._events()
-        twist = np.concatenate([self._right(state, rots["right"], cruise),
-                                self._left(state, rots["left"])])
+        self.eye._seen = self.seen  # the loads it has seen
+        omega = self.eye.turn_omega(state)
+        right = self._right(state, rots["right"], cruise) + \
+            self.eye.rigid(state, "right", rots["right"], omega)
+        twist = np.concatenate([right, self._left(state, rots["left"], omega)])
         twist = self.filt.step(twist)
         return {"right": (twist[:3], twist[3:6], rots["right"]),
                 "left": (twist[6:9], twist[9:], rots["left"])}
