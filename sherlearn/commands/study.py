@@ -47,8 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     add_safety_argument(p, "paper", ": the paper's AFC law")
     p.add_argument("--seed", type=seed, default=0, help="study seed (default 0)")
     p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: all)")
-    p.add_argument("--time-limit-s", type=positive_float, default=60.0,
-                   help="trial time limit in seconds (default 60)")
+    p.add_argument("--version", choices=("v0", "v1"), default="v0",
+                   help="task: v0 the paper's fixed layout (default), v1 generated layouts on "
+                   "the surgical plant (the operators' v1 brain)")
+    p.add_argument("--time-limit-s", type=positive_float, default=None,
+                   help="trial time limit in seconds (default 60 on v0, 120 on v1)")
     p.set_defaults(func=run)
 
 
@@ -78,15 +81,19 @@ def _jobs(args: argparse.Namespace, conds: list[tuple[str, str]]) -> list[Any]:
     per_cond = args.days * args.trials_per_day
     jobs = []
     for ci, (mode, posture) in enumerate(conds):
-        agent = OperatorConfig(mode.lower(), posture, surgeon_seed=args.seed)
+        world = "v1" if args.version == "v1" else "auto"
+        limit = args.time_limit_s or (120.0 if args.version == "v1" else 60.0)
         base = args.seed * 100_000 + CONDITIONS.index((mode, posture)) * 10_000
         for d in range(args.days):
+            agent = OperatorConfig(mode.lower(), posture, surgeon_seed=args.seed, world=world,
+                                   day=d + 1 if world == "v1" else 0)
             for t in range(args.trials_per_day):
                 k = d * args.trials_per_day + t
                 jobs += ev.make_jobs(agent, 1, seed=base + k, safety=args.safety,
-                                     time_limit_s=args.time_limit_s, start_index=ci * per_cond + k,
+                                     time_limit_s=limit, start_index=ci * per_cond + k,
                                      condition={"mode": mode, "posture": posture,
-                                                "day": d + 1, "trial": t + 1})
+                                                "day": d + 1, "trial": t + 1},
+                                     version=args.version)
     return jobs
 
 
@@ -108,9 +115,9 @@ def run(args: argparse.Namespace) -> int:
         mine = [r for r in results if ci * per_cond <= r.index < (ci + 1) * per_cond]
         ev.write_eval_output(folder, mine, {"mode": mode, "posture": posture},
                              extra={"safety": args.safety, "operator": OPERATOR_MODELS,
-                                    "seed": args.seed})
+                                    "seed": args.seed, "version": args.version})
     note = (f"In-silico replication: {args.days} days x {args.trials_per_day} trials per "
-            f"condition, safety mode {args.safety}, study seed {args.seed}; "
+            f"condition, task {args.version}, safety mode {args.safety}, study seed {args.seed}; "
             f"{len(jobs)} trials in {wall:.0f} s.")
     files = report_from_paths(folders, args.output / "report",
                               title="sherlearn study: BMAC vs BMAT, sitting vs standing",

@@ -49,6 +49,7 @@ class EpisodeJob:
     keep_frames: bool = False
     video_path: str | None = None
     condition: tuple[tuple[str, Any], ...] = ()
+    version: str = "v0"
 
 
 @dataclass
@@ -67,8 +68,8 @@ class EpisodeResult:
 def make_jobs(agent: AgentConfig, episodes: int, seed: int = 0, safety: str = "barrier",
               time_limit_s: float = 60.0, keep_frames: bool = False,
               video_dir: Path | None = None, condition: dict[str, Any] | None = None,
-              start_index: int = 0) -> list[EpisodeJob]:
-    """Episode k gets seed ``seed + k``."""
+              start_index: int = 0, version: str = "v0") -> list[EpisodeJob]:
+    """Episode k gets seed ``seed + k``; ``version``: the task (EnvConfig.version)."""
     if episodes < 1:
         raise ConfigError("--episodes must be >= 1")
     if not time_limit_s > 0:
@@ -76,7 +77,7 @@ def make_jobs(agent: AgentConfig, episodes: int, seed: int = 0, safety: str = "b
     cond = tuple(sorted((condition or {}).items()))
     return [EpisodeJob(start_index + k, seed + k, agent, safety, time_limit_s, keep_frames,
                        str(video_dir / f"episode_{start_index + k:04d}.mp4") if video_dir else None,
-                       cond)
+                       cond, version)
             for k in range(episodes)]
 
 
@@ -97,7 +98,7 @@ class WorkerContext:
 
     def __init__(self, env: Any = None) -> None:
         self.given_env = env
-        self.envs: dict[tuple[str, float, bool], Any] = {}
+        self.envs: dict[tuple[str, float, bool, str], Any] = {}
         self.agents: dict[AgentConfig, Any] = {}
 
     def env(self, job: EpisodeJob) -> Any:
@@ -106,12 +107,13 @@ class WorkerContext:
             if render:
                 raise ConfigError("a video needs the simulated pair, not the given environment")
             return self.given_env
-        key = (job.safety, job.time_limit_s, render)
+        key = (job.safety, job.time_limit_s, render, job.version)
         if key not in self.envs:
             from sherlearn.env.factory import make_env
 
             self.envs[key] = make_env(safety=job.safety, time_limit_s=job.time_limit_s,
-                                      render_mode="rgb_array" if render else None)
+                                      render_mode="rgb_array" if render else None,
+                                      version=job.version)
         return self.envs[key]
 
     def agent(self, job: EpisodeJob, control_dt_s: float) -> Any:
