@@ -26,12 +26,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import line, machine, timed_episodes  # noqa: E402
+from _common import line, machine  # noqa: E402
 
 from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S  # noqa: E402
 
@@ -98,28 +99,63 @@ class Aloha:
         self._stderr.close()
 
 
-def in_turns(episodes: int = 3, chunk_s: float = 1.0
-             ) -> tuple[float, float, float, dict[str, float] | None]:
-    """(closed-loop ticks/s, its real-time factor, bare mj_step steps/s, gym-aloha's rate),
-    timed in turns: one of our episodes, ``chunk_s`` of bare ``mj_step``, ``chunk_s`` of
-    gym-aloha, and again; a shared machine's drifting speed then weighs on all three alike."""
+def _worlds() -> list[tuple[str, Any, Any]]:
+    """(label, env, policy) per world: v0 with the scripted surgeon (the v0 demonstrator),
+    v1 (surgical port and orbit, generated layouts, the view rule) with the scripted expert."""
+    from sherlearn.agents import make_agent, parse_agent
     from sherlearn.env.factory import make_env
-    from sherlearn.robot.sim.pair import SimPair
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
-    env = make_env()
-    pol = ScriptedSurgeon()
+    v0 = make_env()
+    v1 = make_env(version="v1")
+    expert = make_agent(parse_agent("expert"), seed=0, control_dt_s=v1.control_dt_s)
+    return [("v0", v0, ScriptedSurgeon()), ("v1", v1, expert)]
+
+
+def _episode(env: Any, policy: Any, seed: int) -> tuple[int, float]:
+    """One episode; (ticks, seconds inside env.step). The policy's time is left out."""
+    reset = getattr(policy, "reset", None)
+    obs, _ = env.reset(seed=seed)
+    if callable(reset):
+        reset()
+    before = getattr(policy, "before_step", None)
+    ticks, busy = 0, 0.0
+    while True:
+        if callable(before):
+            before(env)
+        act = policy(obs)
+        t0 = time.perf_counter()
+        obs, _, term, trunc, _ = env.step(act)
+        busy += time.perf_counter() - t0
+        ticks += 1
+        if term or trunc:
+            return ticks, busy
+
+
+def in_turns(episodes: int = 3, chunk_s: float = 1.0
+             ) -> tuple[dict[str, tuple[float, float]], float, dict[str, float] | None]:
+    """({world: (closed-loop ticks/s, real-time factor)}, bare mj_step steps/s, gym-aloha's
+    rate), timed in turns: one episode of each world, ``chunk_s`` of bare ``mj_step``,
+    ``chunk_s`` of gym-aloha, and again; a shared machine's drifting speed then weighs on all
+    alike."""
+    from sherlearn.robot.sim.pair import SimPair
+
+    worlds = _worlds()
     sim = SimPair()
     m, d = sim.model, sim.data
-    obs, _ = env.reset(seed=100)  # warm-up, untimed: compiled kernels loaded, caches filled
-    for _ in range(200):
-        obs, *_ = env.step(pol(obs))
+    for _, env, pol in worlds:  # warm-up, untimed: compiled kernels loaded, caches filled
+        obs, _ = env.reset(seed=100)
+        for _ in range(200):
+            obs, *_ = env.step(pol(obs))
     peer = Aloha()  # returns once the worker is set up
-    ticks, busy, steps, bare = 0, 0.0, 0, 0.0
+    tally = {label: [0, 0.0] for label, _, _ in worlds}
+    steps, bare = 0, 0.0
     try:
         for seed in range(episodes):
-            n, s = timed_episodes(env, pol, range(seed, seed + 1))
-            ticks, busy = ticks + n, busy + s
+            for label, env, pol in worlds:
+                n, s = _episode(env, pol, seed)
+                tally[label][0] += n
+                tally[label][1] += s
             t0 = time.perf_counter()
             while time.perf_counter() - t0 < chunk_s:
                 mujoco.mj_step(m, d, nstep=1000)
@@ -128,8 +164,11 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
             peer.chunk(chunk_s)
     finally:
         peer.close()
-    rate = ticks / busy
-    return rate, rate * env.control_dt_s, steps / bare, peer.rate()
+    rates = {}
+    for label, env, _ in worlds:
+        rate = tally[label][0] / tally[label][1]
+        rates[label] = (rate, rate * env.control_dt_s)
+    return rates, steps / bare, peer.rate()
 
 
 ALOHA_SNIPPET = r"""
@@ -166,18 +205,24 @@ for request in sys.stdin:  # one timed chunk per line: its length in seconds
 
 def main() -> int:
     print(f"machine: {machine()}")
-    rate, rtf, steps, peer = in_turns()
-    print(f"closed loop: {rate:.0f} ticks/s, real-time factor {rtf:.1f}x (target >= 100x)")
+    rates, steps, peer = in_turns()
     limit = steps / SUBSTEPS
-    print(line(f"closed-loop ticks/s vs bare mj_step on our model ({SUBSTEPS} substeps/tick)",
-               rate, limit,
-               "ticks/s", f"mj_step {steps:.0f}/s"))
-    if peer is None:
-        print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
-    else:
-        print(line("real-time factor vs gym-aloha physics-only", rtf,
-                   peer["steps_per_s"] / peer["control_hz"], "x real time", "gym-aloha insertion"))
-    print(line("real-time factor vs target", rtf, 100.0, "x", "DESIGN.md target 100x"))
+    for world, (rate, rtf) in rates.items():
+        print(f"closed loop {world}: {rate:.0f} ticks/s ({1e6 / rate:.0f} us per tick), "
+              f"real-time factor {rtf:.1f}x (target >= 100x)")
+        print(line(f"{world} closed-loop ticks/s vs bare mj_step on our model ({SUBSTEPS} "
+                   "substeps/tick)", rate, limit, "ticks/s", f"mj_step {steps:.0f}/s"))
+        if peer is None:
+            print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
+        else:
+            print(line(f"{world} real-time factor vs gym-aloha physics-only", rtf,
+                       peer["steps_per_s"] / peer["control_hz"], "x real time",
+                       "gym-aloha insertion"))
+        print(line(f"{world} real-time factor vs target", rtf, 100.0, "x",
+                   "DESIGN.md target 100x"))
+    (r0, _), (r1, _) = rates["v0"], rates["v1"]
+    print(f"cost of v1 (surgical port, layouts, view rule) beside v0: "
+          f"{1e6 * (1 / r1 - 1 / r0):+.0f} us per tick ({100 * (r0 / r1 - 1):+.0f} %)")
     from safety_latency import record_inputs, time_layer
 
     safety_s = float(np.mean(time_layer(record_inputs(), repeats=2)))

@@ -126,8 +126,10 @@ def rotation_to_view(p_eye: Array, half_angle_rad: float, margin_rad: float = 0.
     """(3,) world rotation vector (axis * angle) from rest that brings ``p_eye`` to
     ``half_angle - margin`` from the optical axis (zero when it already lies there)."""
     angle = rotation_needed(p_eye, half_angle_rad - margin_rad)
-    axis = np.cross(p_eye, DOWN)
-    n = float(np.linalg.norm(axis))
+    a, b = p_eye, DOWN  # the cross product by hand: np.cross costs ~40 us, this runs per tick
+    axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+    n = math.sqrt(float(axis @ axis))
     if angle <= 0.0 or n < 1e-12:
         return np.zeros(3)
     return np.asarray(axis / n * angle, dtype=float)
