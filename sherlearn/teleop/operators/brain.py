@@ -151,7 +151,8 @@ class SimulatedOperator:
         if perceived is None:
             intents = None
         elif self._human is not None:
-            cruise = self.cruise_mps * max(0.3, 1.0 + float(self._speed.step()[0]))
+            cruise = self.cruise_mps * self.profile.v1_cruise_scale * \
+                max(0.3, 1.0 + float(self._speed.step()[0]))
             intents = {a: Intent(*h) for a, h in self._human.intentions(perceived, cruise).items()}
         else:
             intents = self._intentions(perceived)

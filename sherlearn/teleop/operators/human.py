@@ -39,6 +39,7 @@ Hands = dict[str, tuple[Array, Array, Array]]
 """Per arm: intended tip velocity and angular velocity in the perceived {B}, and the
 perceived tool orientation (the brain's ``Intent``)."""
 _T = state_index("target_dx")
+_TIP = {"right": state_index("right_tip_px"), "left": state_index("left_tip_px")}
 _DEPTH = {"right": state_index("right_insertion_depth"), "left": state_index("left_insertion_depth")}
 
 
@@ -94,8 +95,15 @@ class HumanBrain:
     def _right(self, state: Array, rot_sb: Array, cruise: float) -> Array:
         p = self.op.profile
         rel = state[_T:_T + 3]
+        if state[_T + 3] < 0.5:  # along a vessel it keeps a little more gap to the retina
+            out = self.eye.setup.to_world("right", state[_TIP["right"]:_TIP["right"] + 3] + rel)
+            n = float(np.linalg.norm(out))
+            if n > 1e-6:
+                rel = rel - p.v1_hover_margin_m * (self.eye.setup.rot("right").T @ out) / n
         dist = float(np.linalg.norm(rel))
-        speed = min(cruise, p.v1_approach_gain_per_s * dist)
+        # it slows into a pin; along a vessel it flows from one waypoint to the next
+        gain = p.v1_approach_gain_per_s * (1.0 if state[_T + 3] > 0.5 else p.v1_flow)
+        speed = min(cruise, gain * dist)
         v_s = rel / dist * speed if dist > 1e-9 else np.zeros(3)
         v_b = rot_sb.T @ v_s
         gain = 0.0 if self.lapse_s > 0 else p.force_gain_mps_per_n
@@ -119,11 +127,12 @@ class HumanBrain:
         pose = obs["observation.tip_pose"].astype(float)
         rots = {"right": quat_to_rot(pose[3:7]), "left": quat_to_rot(pose[10:14])}
         self.seen += self.k_seen * (force - self.seen)
+        p = self.op.profile
         self._events()
         self.eye._seen = self.seen  # the loads it has seen
         omega = self.eye.turn_omega(state)
         right = self._right(state, rots["right"], cruise) + \
-            self.eye.rigid(state, "right", rots["right"], omega)
+            self.eye.rigid(state, "right", rots["right"], p.v1_right_carry * omega)
         twist = np.concatenate([right, self._left(state, rots["left"], omega)])
         twist = self.filt.step(twist)
         return {"right": (twist[:3], twist[3:6], rots["right"]),

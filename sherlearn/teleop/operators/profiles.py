@@ -29,7 +29,12 @@ class PostureProfile:
     approach_gain_per_s: float = 3.0
     """Tip speed = min(cruise, gain * distance to the target)."""
     v1_approach_gain_per_s: float = 2.0
-    """[E] the same in v1 (it slows into each waypoint: no overshoot onto the retina)."""
+    """[E] the same in v1, into a pin (it slows down: no overshoot onto the retina)."""
+    v1_hover_margin_m: float = 0.1e-3
+    """[E] along a vessel it aims this much further from the retina than the path (inside the
+    task's 0.3 mm reach tolerance): the margin a surgeon keeps against its own tremor."""
+    v1_flow: float = 1.0
+    """[E] approach gain factor towards a waypoint that is not a pin (it flows along)."""
     speed_wobble: float = 0.15
     """Relative std of the slow (0.5 s) variation of the cruise speed."""
     pedal_press: float = 0.85
@@ -58,6 +63,8 @@ class PostureProfile:
     hand_stiffness_npm: float = 300.0
     """BMAC: tremor displacement -> tremor force on the handle."""
     # --- v1 only (world="v1", sherlearn.teleop.operators.human); v0 never reads these
+    v1_cruise_scale: float = 1.0
+    """v1 cruise speed = this x the mode's ``CRUISE_MPS`` (v1's layouts reach the periphery)."""
     v1_bandwidth_hz: float = 4.0
     """[E] corner of the low-pass on the intentions (voluntary movement is under ~2 Hz)."""
     v1_leak_scale: float = 0.6
@@ -74,6 +81,8 @@ class PostureProfile:
     v1_jerk_s: tuple[float, float] = (0.2, 0.4)
     v1_jerk_mps: tuple[float, float] = (5e-3, 15e-3)
     """[E] speed of the shaft at the port in such a move [m/s]."""
+    v1_right_carry: float = 0.6
+    """[E] how much of the eye's turn the right hand follows (the left hand leads it)."""
     v1_jerk_left: float = 0.35
     """[E] share of those moves made by the left (non-dominant) hand."""
     v1_jerk_tip: float = 0.3
@@ -111,7 +120,7 @@ class ModeV1:
     """[E] seen left-hand load beyond which it turns the eye no further [N]."""
 
 
-V1_MODES = MappingProxyType({"bmat": ModeV1(turn_cap_n=0.09), "bmac": ModeV1(turn_cap_n=0.11)})
+V1_MODES = MappingProxyType({"bmat": ModeV1(turn_cap_n=0.11), "bmac": ModeV1(turn_cap_n=0.14)})
 PROFILES = MappingProxyType({"sitting": SITTING, "standing": STANDING})
 CRUISE_MPS = MappingProxyType({"bmat": 0.0017, "bmac": 0.0022})
 """Tip cruise speed per mode: teleoperation is slower (paper: 27.5 s BMAT vs 21.6 s BMAC)."""
