@@ -82,3 +82,57 @@ def test_four_conditions_smoke(env, mode, posture) -> None:
     assert mag.mean() > 0.010  # the surgeon loads the sclera: the safety layer has work
     if mode == "bmac":
         assert np.abs(np.asarray(tr.handle_wrench)).max() > 0.1  # the hand's wrench is recorded
+
+
+def test_v1_world_api() -> None:
+    from sherlearn.agents import OperatorConfig, parse_agent
+    from sherlearn.teleop.operators.brain import env_world
+    from sherlearn.teleop.operators.human import trial_day
+
+    with pytest.raises(ConfigError, match="v0, v1, auto"):
+        make_operator("bmat", "sitting", seed=0, world="v2")
+    assert make_operator("bmat", "sitting", seed=0)._human is None  # v0 by default
+    assert parse_agent("operator:bmac:standing:3:v1") == OperatorConfig("bmac", "standing", 3, "v1")
+    assert parse_agent("operator:bmat:sitting:v1").spec() == "operator:bmat:sitting:v1"
+    assert [trial_day(10_000 + k, 0) for k in (0, 9, 10, 49)] == [1, 1, 2, 5]
+    assert trial_day(7, 3) == 3
+
+    class Task:
+        def report(self) -> dict[str, str]:
+            return {"version": "v1"}
+
+    class Env:
+        task = Task()
+
+    assert env_world(Env()) == "v1" and env_world(object()) == "v0"
+    # a worse day: the per-day draw moves the skill, the same day gives the same draw
+    days = {}
+    for day in (1, 2):
+        op = make_operator("bmat", "sitting", seed=0, world="v1", day=day)
+        op.reset(seed=5)
+        days[day] = op._human.skill
+    op = make_operator("bmat", "sitting", seed=0, world="v1", day=1)
+    op.reset(seed=5)
+    assert op._human.skill == days[1] != days[2]
+
+
+@pytest.mark.parametrize("mode", ["bmat", "bmac"])
+def test_v1_operator_turns_the_eye_and_loads_the_sclera(mode) -> None:
+    """One v1 trial, paper mode: done in view, human-range forces, the AFC has work."""
+    from sherlearn.env.factory import make_env
+
+    env = make_env(safety="paper", version="v1")
+    try:
+        op = make_operator(mode, "sitting", seed=0, world="auto")
+        op.reset(seed=10_001)
+        tr = run_episode(env, op, seed=10_001, before_step=op.before_step)
+        eye = env.unwrapped.task.report()["max_eye_rotation_rad"]
+    finally:
+        env.close()
+    assert op._human is not None  # auto: the v1 brain on a v1 env
+    assert tr.success, (tr.pins_touched, tr.retina_contacts)
+    f = np.asarray(tr.sclera_force)
+    mag = np.hypot(f[:, [0, 2]], f[:, [1, 3]])
+    assert 0.020 < mag[:, 0].mean() < 0.080 and mag.max() > 0.100
+    assert np.asarray(tr.afc_active).any()
+    assert np.degrees(eye) > 8.0  # the hands turned the eye to bring the pins into view
