@@ -100,8 +100,8 @@ class LowPass2:
 
     def __init__(self, f_hz: float, dt: float, dim: int) -> None:
         self.a = math.exp(-2.0 * math.pi * f_hz * dt)
-        self.y1 = np.zeros(dim)
-        self.y2 = np.zeros(dim)
+        self.y1: Array = np.zeros(dim)
+        self.y2: Array = np.zeros(dim)
 
     def step(self, x: Array) -> Array:
         self.y1 = self.a * self.y1 + (1.0 - self.a) * x

@@ -73,7 +73,7 @@ class HumanBrain:
         self.k_seen = 1.0 - math.exp(-dt / p.v1_perception_tau_s)
         self.lapse_s = 0.0
         self.jerk_s = 0.0
-        self.jerk_v = np.zeros(2)
+        self.jerk_v: Array = np.zeros(2)
         self.jerk_arm = "right"
         turn = replace(ExpertConfig(), turn_force_cap_n=self.turn_cap_n,
                        turn_rate_radps=math.radians(p.v1_turn_dps))
