@@ -108,7 +108,7 @@ class VesselLayout:
 
 def polar_angle(p_eye: Array) -> float:
     """Angle of a point from the posterior pole, at the eye centre [rad]."""
-    u = p_eye / max(float(np.linalg.norm(p_eye)), 1e-12)
+    u = p_eye / max(math.sqrt(float(p_eye @ p_eye)), 1e-12)
     return math.acos(max(-1.0, min(1.0, float(u @ DOWN))))
 
 

@@ -65,12 +65,14 @@ class ViewTrial(VesselTrial):
         self.config = config
         self.scene = SceneLayout(sim.model)
         self.layout: VesselLayout | None = None
+        self._plans: dict[tuple[str, float], Array] = {}  # planned rotations of this layout
         self.state = ViewTrialState(order=VESSELS, waypoints=[])
 
     def reset(self, rng: np.random.Generator) -> ViewTrialState:
         layout = generate_layout(rng, self.eye, self.config)
         self.scene.apply(layout, self.sim.data)
         self.layout = layout
+        self._plans = {}
         self.vessels = {v: np.asarray(p, dtype=float) for v, p in layout.trunks.items()}
         self.intersection = np.asarray(layout.intersection, dtype=float)
         for v, pts in self.vessels.items():
@@ -156,7 +158,10 @@ class ViewTrial(VesselTrial):
         wp = self.current()
         if wp.vessel is None:
             return np.zeros(3)
-        return planned_rotation(self._require_layout(), wp.vessel, margin_rad)
+        key = (wp.vessel, margin_rad)
+        if key not in self._plans:  # fixed for a layout: computed once per vessel
+            self._plans[key] = planned_rotation(self._require_layout(), wp.vessel, margin_rad)
+        return self._plans[key].copy()
 
 
 class SimTaskV1(SimTask):
