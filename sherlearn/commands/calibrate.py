@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="Compare the simulator with real data. Table 1: the real-log condition "
         "(one hand on the right handle, cooperative, no force control, safety off: the "
         "protocol of the nine real logs in ../shared/data) against the logs' own statistics "
-        "(per-trial max, in-eye mean, %% time over 120 mN, |dF/dt| p95 and max, force-depth "
+        "(per-trial max, in-eye mean, % time over 120 mN, |dF/dt| p95 and max, force-depth "
         "correlation), each with issue 15's acceptance range and PASS/FAIL. Table 2: the "
         "paper's four conditions (BMAC/BMAT x sitting/standing, safety paper) against the "
         "paper's published means and SDs. Writes a JSON and a figure (real vs simulated force "
@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--paper-trials", type=positive_int, default=5,
                    help="simulated trials per paper condition (default 5; the paper ran 50)")
     p.add_argument("--skip-paper", action="store_true", help="leave out the paper's table")
+    p.add_argument("--version", choices=("v0", "v1"), default="v1",
+                   help="the task of the paper's table (default v1: the surgical world; v0: "
+                   "the phantom the v0 datasets were recorded in)")
     p.add_argument("--plant", choices=("surgical", "v0"), default="surgical",
                    help="the simulated plant (default surgical: AllParams.surgical())")
     p.add_argument("--seed", type=seed, default=0, help="seed of the simulated surgeons")
@@ -115,7 +118,7 @@ def paper_table(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[st
     from sherlearn.report.sources import ReportEpisode
 
     ns = argparse.Namespace(days=1, trials_per_day=args.paper_trials, seed=args.seed,
-                            safety="paper", time_limit_s=60.0)
+                            safety="paper", time_limit_s=None, version=args.version)
     results = ev.run_jobs(_jobs(ns, list(CONDITIONS)), args.workers)
     eps = [ReportEpisode("calibrate", r.index, {**r.condition, "mode": r.condition["mode"]},
                          r.metrics.to_dict()) for r in results]
@@ -164,7 +167,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.skip_paper:
         prow, extra = paper_table(args)
         print(f"\nThe paper's table: {args.paper_trials} simulated trials per condition, "
-              "safety paper (the environment and operators `sherlearn study` runs)")
+              f"safety paper, task {args.version} (what `sherlearn study --version "
+              f"{args.version}` runs)")
         print(paper_text(prow, extra["afc_activations_right"]))
         doc.update(paper_trials=args.paper_trials, paper=prow, **extra)
     args.output.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,8 @@ from sherlearn.commands._args import (
     seed,
 )
 
+VERSIONS = ("v0", "v1")
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -44,8 +46,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=seed, default=0, help="seed of the first episode (default 0)")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all CPU cores)")
-    p.add_argument("--time-limit-s", type=positive_float, default=60.0,
-                   help="episode time limit in seconds (default 60)")
+    p.add_argument("--version", choices=VERSIONS, default="v0",
+                   help="the task: v0 (the paper's phantom, default) or v1 (the surgical port "
+                   "and orbit, generated vessel layouts, the microscope's view)")
+    p.add_argument("--time-limit-s", type=positive_float, default=None,
+                   help="episode time limit in seconds (default 60 on v0, 120 on v1)")
     p.add_argument("--no-figures", action="store_true", help="skip the per-episode PNGs")
     p.set_defaults(func=run)
 
@@ -61,6 +66,8 @@ def _check(args: argparse.Namespace) -> None:
             raise ConfigError("--record and --output must be different folders")
     if args.robot == "ros" and args.render:
         raise ConfigError("--render needs the simulated pair; drop it with --robot ros")
+    if args.robot == "ros" and args.version != "v0":
+        raise ConfigError("--version v1 is a simulated world; drop it with --robot ros")
 
 
 def _run_jobs(args: argparse.Namespace, jobs: list[Any]) -> list[Any]:
@@ -98,15 +105,19 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")
     from sherlearn import evaluate as ev
 
+    if args.time_limit_s is None:
+        args.time_limit_s = 120.0 if args.version == "v1" else 60.0
     spec = args.agent if args.agent is not None else args.policy
     agent = ev.resolve_agent(spec)
     if args.policy is not None:
         deprecated("eval", "--policy", f"--agent {spec}")
     condition = {"policy": spec, "safety": args.safety}
+    if args.version != "v0":
+        condition["version"] = args.version
     jobs = ev.make_jobs(agent, args.episodes, seed=args.seed, safety=args.safety,
                         time_limit_s=args.time_limit_s, keep_frames=args.record is not None,
                         video_dir=args.output / "videos" if args.render else None,
-                        condition=condition)
+                        condition=condition, version=args.version)
     results = _run_jobs(args, jobs)
     summary = ev.write_eval_output(args.output, results, condition,
                                    extra={"seed": args.seed, "time_limit_s": args.time_limit_s})
