@@ -208,12 +208,14 @@ class CheckpointConfig(AgentConfig):
 
     def build(self, ctx: AgentContext) -> Any:
         from sherlearn.policies.loader import load_policy
+        from sherlearn.policies.policy import at_control_rate
 
         try:
-            return load_policy(Path(self.path), env_features())
+            policy = load_policy(Path(self.path), env_features())
         except (ValueError, KeyError, FileNotFoundError, OSError) as err:
             msg = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise ConfigError(f"cannot load the checkpoint {self.path}: {msg}") from None
+        return at_control_rate(policy, round(1.0 / ctx.control_dt_s))
 
 
 def _first_line(err: BaseException) -> str:

@@ -62,8 +62,63 @@ class Policy:
                                   f"{self.action.shape}")
         return out
 
+    @property
+    def fps(self) -> int | None:
+        """The rate the policy was trained at (its dataset's fps after ``--fps``); None when
+        the checkpoint does not say (lerobot's own folders, RL policies)."""
+        fps = (self.config.get("dataset") or {}).get("fps")
+        return int(fps) if fps else None
+
     def __repr__(self) -> str:
         return f"Policy(kind={self.kind!r}, path={str(self.path)!r}, inputs={list(self.inputs)})"
+
+
+class AtRate:
+    """A policy acting at its own rate inside a faster control loop: asked every ``every``-th
+    tick, its action held in between (a zero-order hold, as a robot's command interface holds
+    its last command). A chunk trained at 25 fps then plays back at 25 fps on a 100 Hz loop,
+    not four times too fast.
+
+    Every action still goes through the safety layer, each tick."""
+
+    def __init__(self, policy: Any, every: int) -> None:
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every}")
+        self.policy = policy
+        self.every = every
+        self._tick = 0
+        self._last: NDArray[np.float32] | None = None
+
+    def reset(self) -> None:
+        self._tick, self._last = 0, None
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset()
+
+    def __call__(self, observation: Mapping[str, NDArray[np.floating]]) -> NDArray[np.float32]:
+        if self._last is None or self._tick % self.every == 0:
+            self._last = np.asarray(self.policy(observation), dtype=np.float32)
+        self._tick += 1
+        return self._last.copy()
+
+    def __getattr__(self, name: str) -> Any:  # kind, inputs, config, path, fps
+        return getattr(self.policy, name)
+
+
+def at_control_rate(policy: Any, control_rate_hz: int) -> Any:
+    """``policy`` acting at the rate it was trained at (:class:`AtRate`), on a loop at
+    ``control_rate_hz``; unchanged when it was trained at that rate or does not say.
+
+    Raises:
+        CheckpointError: its rate does not divide the loop's."""
+    fps = getattr(policy, "fps", None)
+    if not fps or fps == control_rate_hz:
+        return policy
+    if fps > control_rate_hz or control_rate_hz % fps:
+        raise CheckpointError(f"policy {getattr(policy, 'path', '')} was trained at {fps} fps, "
+                              f"which does not divide the {control_rate_hz} Hz control loop; "
+                              "retrain with a --fps that divides it")
+    return AtRate(policy, control_rate_hz // fps)
 
 
 def contract_features() -> dict[str, FeatureSpec]:
