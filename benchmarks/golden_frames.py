@@ -21,7 +21,9 @@ import sys
 import numpy as np
 
 
-def record(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
+def record(safety: str, name: str, seed: int, max_frames: int | None = None
+           ) -> dict[str, np.ndarray]:
+    """One seeded episode (or its first ``max_frames`` frames), every frame kept."""
     from sherlearn.env.factory import make_env
     from sherlearn.teleop.operators import make_operator
     from sherlearn.teleop.scripted import ScriptedSurgeon
@@ -33,7 +35,7 @@ def record(safety: str, name: str, seed: int) -> dict[str, np.ndarray]:
         pol.reset()
     frames: dict[str, list[np.ndarray]] = {}
     done = False
-    while not done:
+    while not done and (max_frames is None or len(frames.get("reward", ())) < max_frames):
         if hasattr(pol, "before_step"):
             pol.before_step(env)
         obs, reward, term, trunc, info = env.step(pol(obs))

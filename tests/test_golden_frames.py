@@ -15,11 +15,11 @@ more. The bit-for-bit check of whole episodes is ``benchmarks/golden_frames.py -
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
-from numpy.typing import NDArray
+
+from benchmarks.golden_frames import record
 
 GOLDEN = Path(__file__).resolve().parent / "data" / "golden_frames_200.npz"
 FRAMES = 200
@@ -27,43 +27,13 @@ ROWS = np.r_[0:FRAMES:10, FRAMES - 1]
 EPISODES = ["barrier-scripted-0", "paper-bmat-0", "barrier-bmac-1"]
 
 
-def _frames(safety: str, name: str, seed: int) -> dict[str, NDArray[Any]]:
-    """The first FRAMES frames, kept as benchmarks/golden_frames.py keeps them."""
-    from sherlearn.env.factory import make_env
-    from sherlearn.teleop.operators import make_operator
-    from sherlearn.teleop.scripted import ScriptedSurgeon
-
-    env = make_env(safety=safety)
-    pol: Any = ScriptedSurgeon() if name == "scripted" else make_operator(name, "standing",
-                                                                          seed=seed)
-    obs, _ = env.reset(seed=seed)
-    if hasattr(pol, "reset"):
-        pol.reset()
-    frames: dict[str, list[NDArray[Any]]] = {}
-    try:
-        for _ in range(FRAMES):
-            if hasattr(pol, "before_step"):
-                pol.before_step(env)
-            obs, reward, term, trunc, info = env.step(pol(obs))
-            assert not (term or trunc), "the episode ended within the frames compared"
-            extra = {"reward": np.atleast_1d(reward),
-                     "info.true_sclera_force": np.concatenate(
-                         [info["true_sclera_force"][a] for a in ("right", "left")]),
-                     "info.time_s": np.atleast_1d(info["time_s"]),
-                     **info["safety"].features()}
-            for k, v in {**obs, **extra}.items():
-                frames.setdefault(k, []).append(np.asarray(v).ravel())
-    finally:
-        env.close()
-    return {k: np.array(v) for k, v in frames.items()}
-
-
 @pytest.mark.parametrize("episode", EPISODES)
 def test_first_frames_match_the_recording_before_the_refactor(episode: str) -> None:
     safety, name, seed = episode.split("-")
     golden = np.load(GOLDEN)
     want = {k.split("/", 1)[1]: golden[k] for k in golden.files if k.startswith(episode + "/")}
-    got = _frames(safety, name, int(seed))
+    got = record(safety, name, int(seed), max_frames=FRAMES)
+    assert len(got["reward"]) == FRAMES, "the episode ended within the frames compared"
     assert sorted(want) == sorted(set(got) & set(want)), "keys of the recording went missing"
     for key, ref in want.items():
         new = got[key][ROWS]
