@@ -31,11 +31,17 @@ def line(figure: str, ours: float, peer: float, unit: str, peer_name: str) -> st
 
 def timed_episodes(env: Any, policy: Any, seeds: range) -> tuple[int, float]:
     """Run one episode per seed; (ticks, seconds spent inside env.step). The policy's own time
-    is left out."""
+    (its ``reset`` and ``before_step`` too, where it has them) is left out."""
+    reset = getattr(policy, "reset", None)
+    before = getattr(policy, "before_step", None)
     ticks, busy = 0, 0.0
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
+        if callable(reset):
+            reset()
         while True:
+            if callable(before):
+                before(env)
             act = policy(obs)
             t0 = time.perf_counter()
             obs, _, term, trunc, _ = env.step(act)

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import line, machine  # noqa: E402
+from _common import line, machine, timed_episodes  # noqa: E402
 
 from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S  # noqa: E402
 
@@ -112,26 +112,6 @@ def _worlds() -> list[tuple[str, Any, Any]]:
     return [("v0", v0, ScriptedSurgeon()), ("v1", v1, expert)]
 
 
-def _episode(env: Any, policy: Any, seed: int) -> tuple[int, float]:
-    """One episode; (ticks, seconds inside env.step). The policy's time is left out."""
-    reset = getattr(policy, "reset", None)
-    obs, _ = env.reset(seed=seed)
-    if callable(reset):
-        reset()
-    before = getattr(policy, "before_step", None)
-    ticks, busy = 0, 0.0
-    while True:
-        if callable(before):
-            before(env)
-        act = policy(obs)
-        t0 = time.perf_counter()
-        obs, _, term, trunc, _ = env.step(act)
-        busy += time.perf_counter() - t0
-        ticks += 1
-        if term or trunc:
-            return ticks, busy
-
-
 def in_turns(episodes: int = 3, chunk_s: float = 1.0
              ) -> tuple[dict[str, tuple[float, float]], float, dict[str, float] | None]:
     """({world: (closed-loop ticks/s, real-time factor)}, bare mj_step steps/s, gym-aloha's
@@ -153,7 +133,7 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
     try:
         for seed in range(episodes):
             for label, env, pol in worlds:
-                n, s = _episode(env, pol, seed)
+                n, s = timed_episodes(env, pol, range(seed, seed + 1))
                 tally[label][0] += n
                 tally[label][1] += s
             t0 = time.perf_counter()
