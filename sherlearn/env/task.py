@@ -111,6 +111,23 @@ class VesselTrial:
         s = self.state
         return s.waypoints[min(s.index, len(s.waypoints) - 1)]
 
+    def _contact_and_tracking(self, truth: Truth, depth_right_m: float, tip: Array, rot: Array,
+                              ev: dict[str, float]) -> Waypoint:
+        """The tick's retina contact (a new contact is an event), leaving the eye, and the
+        tracking error along the current vessel; returns the current waypoint."""
+        s = self.state
+        touching = truth.retina_penetration > 0.0
+        if touching and not s.in_retina_contact:
+            s.retina_contacts += 1
+            ev["retina_contact"] = 1.0
+        s.in_retina_contact = touching
+        if depth_right_m < 0.001:
+            s.left_eye = True
+        wp = self.current()
+        if wp.vessel is not None:
+            s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
+        return wp
+
     def update(self, truth: Truth, depth_right_m: float) -> dict[str, float]:
         """Advance the trial after a tick; returns the tick's events for the reward."""
         s = self.state
@@ -125,16 +142,7 @@ class VesselTrial:
                 expected = s.order[len(s.pins_touched) - 1]
                 if v != expected:
                     ev["wrong_pin"] = 1.0
-        touching = truth.retina_penetration > 0.0
-        if touching and not s.in_retina_contact:
-            s.retina_contacts += 1
-            ev["retina_contact"] = 1.0
-        s.in_retina_contact = touching
-        if depth_right_m < 0.001:
-            s.left_eye = True
-        wp = self.current()
-        if wp.vessel is not None:
-            s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
+        wp = self._contact_and_tracking(truth, depth_right_m, tip, rot, ev)
         if s.index < len(s.waypoints):
             off = tip - rot @ wp.eye_pos
             reached = math.sqrt(float(off @ off)) < REACH_TOL_M

@@ -117,16 +117,8 @@ class ViewTrial(VesselTrial):
               "out_of_view": 0.0, "pin_out_of_view": 0.0}
         tip, rot = truth.tip_world["right"], self.eye_rotation()
         self._touch_pins(truth, rot, ev)
-        touching = truth.retina_penetration > 0.0
-        if touching and not s.in_retina_contact:
-            s.retina_contacts += 1
-            ev["retina_contact"] = 1.0
-        s.in_retina_contact = touching
-        s.left_eye = s.left_eye or depth_right_m < 0.001
         s.max_eye_rotation_rad = max(s.max_eye_rotation_rad, truth.eye_rotation_rad)
-        wp = self.current()
-        if wp.vessel is not None:
-            s.tracking_error_m.append(self._vessel_distance(tip, rot, wp.vessel))
+        wp = self._contact_and_tracking(truth, depth_right_m, tip, rot, ev)
         if s.index < len(s.waypoints):
             off = tip - rot @ wp.eye_pos
             reached = math.sqrt(float(off @ off)) < REACH_TOL_M
