@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.params import SCLERA_LIMIT_N
+
 SCENARIOS = ("random", "push", "oscillate", "nan_bursts", "shove")
 HOSTILE = ("two_arm", "chatter", "lag", "rotation", "eye_turn", "joint_limits", "insert",
            "withdraw")
@@ -213,16 +215,14 @@ class _StressTally:
     ``params.SCLERA_LIMIT_N`` (the field keeps the default limit's name)."""
 
     def __init__(self, env: Any, mode: str, progress: bool) -> None:
-        self.env, self.progress = env, progress
+        self.env, self.sim, self.progress = env, env.sim, progress
         self.res = StressResult(mode)
         self.over = {"right": 0, "left": 0}
         self.sc_max = {"right": 0.0, "left": 0.0}
         self.last: str | None = None
 
     def tick(self, name: str, info: dict[str, Any]) -> None:
-        from sherlearn.params import SCLERA_LIMIT_N
-
-        res = self.res
+        res, limit_mn = self.res, SCLERA_LIMIT_N * 1e3
         if name != self.last:
             self.scenario_done()
             self.sc_max, self.last = {"right": 0.0, "left": 0.0}, name
@@ -233,8 +233,8 @@ class _StressTally:
             res.max_true_force_mN[arm] = max(res.max_true_force_mN[arm], true)
             res.max_read_force_mN[arm] = max(res.max_read_force_mN[arm], read)
             self.sc_max[arm] = max(self.sc_max[arm], true)
-            self.over[arm] += true > SCLERA_LIMIT_N * 1e3
-            res.joint_excess = _joint_excess(self.env.sim, arm, res.joint_excess)
+            self.over[arm] += true > limit_mn
+            res.joint_excess = _joint_excess(self.sim, arm, res.joint_excess)
             res.faults += int(info["safety"][arm].fault) != 0
 
     def scenario_done(self) -> None:
@@ -345,7 +345,6 @@ def run_plant_stress(params: object, scenarios: Iterable[str], ticks_per_scenari
     (physics), each tool's insertion, joint excursions, faults and guards. ``limit_n``: the
     sclera-force limit the ticks over it count against (default ``params.SCLERA_LIMIT_N``)."""
     from sherlearn.env.factory import make_env
-    from sherlearn.params import SCLERA_LIMIT_N
 
     env = make_env(safety=mode, time_limit_s=1e9, params=params)  # type: ignore[arg-type]
     tally = _PlantTally(env, SCLERA_LIMIT_N if limit_n is None else limit_n)

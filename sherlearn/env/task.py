@@ -188,9 +188,11 @@ class SimTask:
         self.sim = sim
         self.trial = VesselTrial(sim, sim.params.eye)
         self._prev_dist = 0.0
+        self._text = vessel_order_text(self.trial.state.order)
 
     def reset(self, rng: np.random.Generator) -> None:
         self.trial.reset(rng)
+        self._text = vessel_order_text(self.trial.state.order)  # fixed for the trial
         self._prev_dist = self._target_distance()
 
     def update(self) -> dict[str, float]:
@@ -218,7 +220,7 @@ class SimTask:
         st, truth, right = self.trial.state, self.sim.truth(), self.sim.reading("right")
         target = self.sim.world_to_base("right", self.trial.target_world()) - right.tip_pose[:3, 3]
         return {
-            "time_s": self.sim.time_s, "order": st.order, "task": vessel_order_text(st.order),
+            "time_s": self.sim.time_s, "order": st.order, "task": self._text,
             "target_rel_m": target, "is_pin": float(self.trial.current().is_pin),
             "progress": st.done_fraction, "success": st.success, "returned": st.returned,
             "left_eye": st.left_eye, "pins_touched": tuple(st.pins_touched),

@@ -34,7 +34,14 @@ from sherlearn.env.layout import (
     planned_rotation,
     view_angle,
 )
-from sherlearn.env.task import REACH_TOL_M, Array, SimTask, TrialState, VesselTrial
+from sherlearn.env.task import (
+    REACH_TOL_M,
+    Array,
+    SimTask,
+    TrialState,
+    VesselTrial,
+    vessel_order_text,
+)
 from sherlearn.params import EyeParams
 from sherlearn.robot.sim.pair import VESSELS, SimPair, Truth
 
@@ -165,6 +172,7 @@ class SimTaskV1(SimTask):
         self.sim = sim
         self.trial = ViewTrial(sim, sim.params.eye, config or LayoutConfig())
         self._prev_dist = 0.0
+        self._text = vessel_order_text(self.trial.state.order)
 
     @property
     def layout(self) -> VesselLayout | None:
