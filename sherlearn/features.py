@@ -84,6 +84,22 @@ OBSERVATION_FEATURES: tuple[Feature, ...] = (
             copy_of="observation.sclera_force"),
 )
 
+PRIVILEGED_STATE_NAMES: tuple[str, ...] = (
+    "target_dx", "target_dy", "target_dz", "target_is_pin", "trial_progress")
+"""The simulator's waypoint in ``observation.state``: no real SHER pair has a sensor for it (NaN
+on ``--robot ros``). Learned policies leave these out unless trained with ``--privileged``."""
+
+VISION_NAMES: tuple[str, ...] = (
+    "target_du", "target_dv", "target_seen", "pin_du", "pin_dv", "pin_seen",
+    "tip_u", "tip_v", "to_pin", "vessels_done")
+VISION_FEATURE = Feature(
+    "observation.vision", VISION_NAMES, "image widths, 0/1, fraction",
+    "microscope colour detector + task tracker (sherlearn.perception): the next vessel point and "
+    "the current vessel's pin in the image relative to the right tool tip, whether each is seen, "
+    "the tip's image position, heading to the pin (1) or back (0), vessels done / 4")
+"""What a real pair's microscope gives the policy instead of the simulator's waypoint; present
+where the environment runs its vision step (v1 by default), so not part of :data:`FEATURES`."""
+
 ACTION_FEATURE = Feature("action", tuple(_per_arm(TWIST)), "m/s, rad/s",
                          "nominal body twist per arm in {B}, before the safety layer")
 
