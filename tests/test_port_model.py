@@ -241,3 +241,38 @@ def test_orbit_static_stiffness_and_time_constant(plant: str) -> None:
         g_per_deg = k / 0.012 / 9.80665e-3 / math.degrees(1.0)
         assert 0.52 <= g_per_deg <= 1.26
         assert 1.0 / (2 * math.pi * t63) == pytest.approx(1.0, rel=0.1)
+
+
+def test_fused_substeps_are_bit_identical_to_the_python_loop(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """sherlearn.robot.sim.substeps runs a tick's port forces and mj_steps in one compiled call;
+    the same v1 episode with the Python loop gives the very same states, readings and forces."""
+    from sherlearn.env.factory import make_env
+    from sherlearn.robot.sim import substeps
+
+    assert substeps.fused_substeps() is not None, "libmujoco not found beside the bindings"
+
+    def run() -> list[np.ndarray]:
+        env = make_env(version="v1", vision=False) if _has_vision() else make_env(version="v1")
+        obs, _ = env.reset(seed=5)
+        rng = np.random.default_rng(0)
+        out = []
+        for _ in range(150):
+            act = np.clip(rng.normal(0.0, 1e-3, 12), -2e-3, 2e-3).astype(np.float32)
+            obs, *_ = env.step(act)
+            sim = env.unwrapped.sim
+            out.append(np.concatenate([sim.data.qpos, sim.data.qvel,
+                                       obs["observation.sclera_force"]]))
+        env.close()
+        return out
+
+    fused = run()
+    monkeypatch.setattr(substeps, "fused_substeps", lambda: None)
+    plain = run()
+    assert all(np.array_equal(a, b) for a, b in zip(fused, plain, strict=True))
+
+
+def _has_vision() -> bool:
+    from sherlearn.env.factory import EnvConfig
+
+    return "vision" in EnvConfig.__dataclass_fields__

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from sherlearn.params import ARMS, ROBOTS, AllParams
 from sherlearn.robot.readings import ArmReading, PairObservation
-from sherlearn.robot.sim import kernel
+from sherlearn.robot.sim import kernel, substeps
 from sherlearn.safety.command import SafeCommand, verify
 
 Array = NDArray[np.float64]
@@ -218,10 +218,13 @@ class SimPair:
             d.ctrl[a.act] = v
             d.ctrl[a.act_ff] = v
         if self._surgical:
-            port, args = kernel.port_forces, self._port_args()
-            for _ in range(self.params.sim.substeps):
-                port(*args)
-                mujoco.mj_step(m, d)
+            args, fused = self._port_args(), substeps.fused_substeps()
+            if fused is not None:
+                fused(m._address, d._address, self.params.sim.substeps, *args)
+            else:
+                for _ in range(self.params.sim.substeps):
+                    kernel.port_forces(*args)
+                    mujoco.mj_step(m, d)
             self._sclera_update()
         else:
             mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
