@@ -62,13 +62,15 @@ def _lerobot_class(kind: str) -> Any:
     return DiffusionPolicy
 
 
-def _lerobot_pipeline(folder: Path, policy: Any) -> Any:
-    """lerobot's own acting path: preprocessor -> select_action -> postprocessor."""
+def _lerobot_pipeline(folder: Path, policy: Any, compose: Any = None) -> Any:
+    """lerobot's own acting path: preprocessor -> select_action -> postprocessor; ``compose``:
+    the checkpoint's input selection (its OBS_STATE from the observation's features)."""
     from lerobot.policies.factory import make_pre_post_processors
 
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
 
     def act(obs: dict[str, np.ndarray]) -> np.ndarray:
+        obs = compose(obs) if compose is not None else obs
         batch = {k: torch.from_numpy(obs[k])[None] for k in policy.config.input_features}
         with torch.no_grad():
             return post(policy.select_action(pre(batch)))[0].numpy()
@@ -107,7 +109,7 @@ def test_sherlearn_checkpoint_loads_with_lerobots_from_pretrained(trained: dict[
     assert set(got) == set(mine)
     assert all(torch.equal(got[k], mine[k]) for k in got)
     theirs.eval()
-    act = _lerobot_pipeline(folder, theirs)
+    act = _lerobot_pipeline(folder, theirs, ours.compose)
     # ACT: the same arithmetic, bit for bit; diffusion: min/max = mid -/+ half-range rounds in
     # float32 and ten denoising steps carry it (5e-7 m/s measured; actions are ~5e-3)
     tol = {"act": 1e-9, "diffusion": 2e-6}[kind]

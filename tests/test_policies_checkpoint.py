@@ -70,9 +70,11 @@ def test_roundtrip_matches_trained_model(bc_ckpt: Path) -> None:
     model, _ = build(read_config(bc_ckpt))
     load_weights(bc_ckpt, model)
     obs = _obs()
-    batch = {k: torch.as_tensor(obs[k])[None] for k in model.cfg.inputs}
-    direct = model.predict(batch)[0].detach().numpy()
     policy = load_policy(bc_ckpt)
+    model_obs = policy.compose(obs)  # the state without the simulator's waypoint
+    assert model_obs["observation.state"].shape == (24,)
+    batch = {k: torch.as_tensor(model_obs[k])[None] for k in model.cfg.inputs}
+    direct = model.predict(batch)[0].detach().numpy()
     policy.reset()
     first, second = policy(obs), policy(obs)  # n_action_steps=2: the chunk's first two actions
     np.testing.assert_allclose(first, direct[0], rtol=1e-6, atol=1e-9)

@@ -181,9 +181,18 @@ class DeviceConfig(AgentConfig):
 
 def env_features() -> dict[str, dict[str, object]]:
     """The environment's observation and action features (lerobot layout)."""
-    from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES
+    from sherlearn.features import ACTION_FEATURE, OBSERVATION_FEATURES, VISION_FEATURE
 
-    return {f.key: f.lerobot() for f in (*OBSERVATION_FEATURES, ACTION_FEATURE)}
+    return {f.key: f.lerobot() for f in (*OBSERVATION_FEATURES, VISION_FEATURE, ACTION_FEATURE)}
+
+
+def check_deployable(agent: AgentConfig, robot: str) -> None:
+    """Refuse a checkpoint agent that reads the simulator's waypoint on ``robot`` ``"ros"``
+    (:func:`sherlearn.policies.inputs.check_deployable`); other agents pass."""
+    if isinstance(agent, CheckpointConfig) and robot == "ros":
+        from sherlearn.policies.inputs import check_deployable as check
+
+        check(agent.path, robot)
 
 
 @AgentConfig.register_subclass("checkpoint")

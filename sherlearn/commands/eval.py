@@ -109,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
         args.time_limit_s = 120.0 if args.version == "v1" else 60.0
     spec = args.agent if args.agent is not None else args.policy
     agent = ev.resolve_agent(spec)
+    from sherlearn.agents.builtin import check_deployable
+
+    check_deployable(agent, args.robot)  # no simulator's waypoint on the real pair
     if args.policy is not None:
         deprecated("eval", "--policy", f"--agent {spec}")
     condition = {"policy": spec, "safety": args.safety}

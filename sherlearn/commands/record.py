@@ -160,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
 
     _check(args)
     who = _who(args)
+    from sherlearn.agents.builtin import check_deployable
+
+    check_deployable(who.agent, args.robot)  # no simulator's waypoint on the real pair
     cfg = RecordConfig(
         root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=args.fps,
         seed=args.seed, safety=args.safety, mode=who.mode, posture=who.posture,

@@ -99,6 +99,11 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--images", action="store_true",
                    help="act/diffusion: also use the dataset's camera features (default: state "
                    "only)")
+    p.add_argument("--privileged", action="store_true",
+                   help="bc/act/diffusion: read the whole observation.state, the simulator's "
+                   "waypoint (target_dx/dy/dz, target_is_pin, trial_progress) included; such a "
+                   "policy is refused on --robot ros (default: the state without it, plus "
+                   "observation.vision when the dataset has it)")
     p.add_argument("--save-every", type=nonnegative_int, default=0, help="checkpoint every N steps (0: end)")
 
 
@@ -168,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
 
         model = ModelOptions(args.chunk, args.n_action_steps, args.images, args.temporal_ensemble)
         res: Any = train_supervised(args.policy, args.dataset, args.output, train_config(args),
-                                    model, args.fps, args.resume, not args.no_progress)
+                                    model, args.fps, args.resume, not args.no_progress,
+                                    privileged=args.privileged)
     else:
         from sherlearn.train.rl import train_rl
 

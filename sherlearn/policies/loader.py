@@ -78,7 +78,21 @@ def load_policy(path: str | Path, expect_features: ExpectFeatures | Any | None =
     _set_threads(threads)
     module, make_actor = builder(config)
     ckpt.load_weights(folder, module)
-    return Policy(kind, make_actor(), inputs, action, config, folder)
+    return Policy(kind, make_actor(), inputs, action, config, folder, _composer(config, inputs))
+
+
+def _composer(config: dict[str, Any], inputs: dict[str, FeatureSpec]) -> Any:
+    """The checkpoint's input selection as a composer; None before selections (whole state)."""
+    from sherlearn.policies.inputs import Composer, selection_of
+
+    sel = selection_of(config)
+    if sel is None:
+        return None
+    try:
+        return Composer(sel, inputs)
+    except (KeyError, ValueError) as err:
+        raise CheckpointError(f"checkpoint config's selection does not fit its inputs: "
+                              f"{str(err).splitlines()[0]}") from None
 
 
 def _features(folder: Path, config: dict[str, Any]) -> tuple[dict[str, FeatureSpec], FeatureSpec]:

@@ -30,16 +30,28 @@ class Policy:
         inputs: the observation features it reads (key -> :class:`FeatureSpec`).
         config: the checkpoint's ``config.json``.
         path: the checkpoint folder.
+        compose: the input selection's composer (:class:`sherlearn.policies.inputs.Composer`):
+            the observation's features -> the model's vector; None: the features as they are.
     """
 
     def __init__(self, kind: str, actor: Any, inputs: dict[str, FeatureSpec],
-                 action: FeatureSpec, config: dict[str, Any], path: Path) -> None:
+                 action: FeatureSpec, config: dict[str, Any], path: Path,
+                 compose: Any = None) -> None:
         self.kind = kind
         self._actor = actor
         self.inputs = inputs
         self.action = action
         self.config = config
         self.path = path
+        self.compose = compose
+
+    @property
+    def privileged(self) -> bool:
+        """It reads the simulator's waypoint (``--privileged``, or a checkpoint from before
+        input selections): not deployable on the real pair."""
+        from sherlearn.policies.inputs import needs_privileged
+
+        return needs_privileged(self.config, self.inputs)
 
     def reset(self) -> None:
         """Call at the start of every episode (clears action queues and histories)."""
@@ -56,6 +68,8 @@ class Policy:
                 raise CheckpointError(f"policy {self.path}: observation {key!r} has shape "
                                       f"{val.shape}, the checkpoint expects {spec.shape}")
             obs[key] = val
+        if self.compose is not None:
+            obs = self.compose(obs)
         out = np.asarray(self._actor(obs), dtype=np.float32).reshape(-1)
         if out.shape != self.action.shape:
             raise CheckpointError(f"policy {self.path} produced shape {out.shape}, expected "
@@ -123,9 +137,9 @@ def at_control_rate(policy: Any, control_rate_hz: int) -> Any:
 
 def contract_features() -> dict[str, FeatureSpec]:
     """sherlearn's data contract (the environment's observation and the action) as specs."""
-    from sherlearn.features import FEATURES
+    from sherlearn.features import FEATURES, VISION_FEATURE
 
-    return {f.key: FeatureSpec(f.key, (f.dim,), f.names) for f in FEATURES}
+    return {f.key: FeatureSpec(f.key, (f.dim,), f.names) for f in (*FEATURES, VISION_FEATURE)}
 
 
 def _as_spec(key: str, val: Any) -> FeatureSpec:

@@ -43,8 +43,9 @@ class BCLearner:
         specs = self.columns.specs
         return {
             "kind": KIND,
-            "features": {"inputs": {k: specs[k].to_json() for k in self.cfg.inputs},
+            "features": {"inputs": self.columns.input_features(self.cfg.inputs),
                          "action": specs[ACTION_KEY].to_json()},
+            **self.columns.selection_config(),
             "model": {**asdict(self.cfg), "dims": self.dims},
             "dataset": {"root": self.columns.root, "frames": self.columns.num_frames,
                         "episodes": self.columns.num_episodes, "fps": self.columns.fps},

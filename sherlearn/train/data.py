@@ -13,7 +13,7 @@ The normalisation statistics are lerobot's own (``meta.stats``), never recompute
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
-from sherlearn.policies.specs import ACTION_KEY, DEFAULT_INPUTS, FeatureSpec
+from sherlearn.policies.specs import ACTION_KEY, DEFAULT_INPUTS, FeatureSpec, InputSelection
 
 
 @dataclass
@@ -37,6 +37,8 @@ class Columns:
     fps: int
     root: str
     image_keys: tuple[str, ...] = ()
+    selection: InputSelection | None = None  # composed into arrays[selection.target]
+    sources: dict[str, FeatureSpec] = field(default_factory=dict)  # the selection's sources
 
     @property
     def num_frames(self) -> int:
@@ -55,8 +57,45 @@ class Columns:
         arrays = {k: v[keep] for k, v in self.arrays.items()}
         ep = self.episode_index[keep]
         start, end = _bounds(ep)
-        return Columns(arrays, ep, start, end, self.stats, self.specs, self.fps // stride,
-                       self.root, self.image_keys)
+        return replace(self, arrays=arrays, episode_index=ep, ep_start=start, ep_end=end,
+                       fps=self.fps // stride)
+
+    def input_features(self, keys: Sequence[str]) -> dict[str, Any]:
+        """The checkpoint's ``features.inputs`` for model inputs ``keys``: the observation's
+        own features (a composed key: its sources, which the policy reads at run time)."""
+        out: dict[str, Any] = {}
+        for k in keys:
+            if self.selection is not None and k == self.selection.target:
+                out.update({s: self.sources[s].to_json() for s in self.selection.keys})
+            else:
+                out[k] = self.specs[k].to_json()
+        return out
+
+    def selection_config(self) -> dict[str, Any]:
+        """``{"selection": ...}`` for the checkpoint config (empty without a selection)."""
+        from sherlearn.policies.specs import SELECTION_KEY
+
+        return {} if self.selection is None else {SELECTION_KEY: self.selection.to_json()}
+
+
+def compose_columns(cols: Columns, selection: InputSelection) -> Columns:
+    """``cols`` with ``selection``'s parts as one column under its target; its statistics the
+    sources' (lerobot's meta/stats.json) sliced element-wise, never recomputed."""
+    from sherlearn.policies.inputs import Composer
+
+    composer = Composer(selection, cols.specs)
+    arrays = composer(cols.arrays)
+    bad = np.flatnonzero(~np.isfinite(arrays[selection.target]).all(axis=0))
+    if bad.size:
+        names = [selection.names[i] for i in bad[:4]]
+        raise DatasetError(f"dataset {cols.root}: input element(s) {names} hold NaN/inf; "
+                           "re-record them, or leave them out")
+    stats = {k: v for k, v in cols.stats.items() if k not in selection.keys}
+    stats[selection.target] = composer.stats(cols.stats)
+    specs = {k: v for k, v in cols.specs.items() if k not in selection.keys}
+    specs[selection.target] = composer.spec()
+    return replace(cols, arrays=arrays, stats=stats, specs=specs, selection=selection,
+                   sources={k: cols.specs[k] for k in selection.keys})
 
 
 def _bounds(ep: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -79,10 +118,13 @@ def open_dataset(root: str | Path, repo_id: str | None = None) -> Any:
     return load_dataset(root, repo_id)
 
 
-def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTION_KEY)) -> Columns:
-    """Read ``keys`` of the dataset at ``root`` into memory (float32 columns)."""
+def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTION_KEY),
+                 optional: Sequence[str] = ()) -> Columns:
+    """Read ``keys`` (and those of ``optional`` the dataset has) of the dataset at ``root``
+    into memory (float32 columns)."""
     ds = open_dataset(root)
     feats = ds.meta.features
+    keys = [*keys, *(k for k in optional if k in feats and k not in keys)]
     missing = [k for k in keys if k not in feats]
     if missing:
         have = sorted(k for k in feats if not k.endswith("index") and k != "timestamp")

@@ -88,8 +88,9 @@ class LerobotLearner:
         specs = self.columns.specs
         return {
             "kind": self.kind,
-            "features": {"inputs": {STATE: specs[STATE].to_json(), FORCE: specs[FORCE].to_json()},
+            "features": {"inputs": self.columns.input_features((STATE, FORCE)),
                          "action": specs[ACTION_KEY].to_json()},
+            **self.columns.selection_config(),
             "model": {"lerobot_overrides": self.overrides,
                       "lerobot_type": self._cfg.type,
                       "shapes": {STATE: list(specs[STATE].shape), ENV_STATE: list(specs[FORCE].shape),

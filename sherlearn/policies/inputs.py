@@ -1,0 +1,135 @@
+"""A policy's inputs as a stated selection: what a real robot has, unless ``--privileged``.
+
+    default ("real robot"): observation.state without the simulator's waypoint
+        (features.PRIVILEGED_STATE_NAMES) + observation.vision (when the dataset has it)
+        -> the model's observation.state (lerobot's OBS_STATE); the sclera force as it is
+    --privileged: the whole observation.state (+ observation.vision when present)
+
+The selection is stored in the checkpoint by element name (:class:`InputSelection`,
+``config["selection"]``); :class:`Composer` builds the model's vector from an observation dict
+(or a batch of columns) the same way at training and at run time. The normalisation statistics
+of the composed vector are the sources' own (lerobot's ``meta/stats.json``) sliced element-wise
+(:func:`compose_stats`): exact for mean, std, min and max. Checkpoints without a selection read
+the whole state (as before) and so need the waypoint (:func:`needs_privileged`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sherlearn.errors import CheckpointError, ConfigError
+from sherlearn.features import PRIVILEGED_STATE_NAMES
+from sherlearn.policies.specs import (
+    SELECTION_KEY,
+    STATE_KEY,
+    VISION_KEY,
+    FeatureSpec,
+    InputSelection,
+)
+
+NO_VISION_WARNING = (
+    "warning: dataset {root} has no observation.vision: the policy sees neither the vessels nor "
+    "the pins (no view of the task; its waypoint is the simulator's, left out); record it on "
+    "v1 (sherlearn/VesselFollowing-v1, whose vision step writes observation.vision), or pass "
+    "--privileged to train on the simulator's waypoint")
+
+
+def select_inputs(specs: Mapping[str, FeatureSpec], privileged: bool = False) -> InputSelection:
+    """The selection for a dataset whose features are ``specs`` (key -> spec with names)."""
+    names = specs[STATE_KEY].names
+    if names is None:
+        raise ConfigError(f"{STATE_KEY} has no element names: cannot leave the simulator's "
+                          "waypoint out (re-record with this sherlearn, or pass --privileged)")
+    state = names if privileged else tuple(n for n in names if n not in PRIVILEGED_STATE_NAMES)
+    parts: list[tuple[str, tuple[str, ...]]] = [(STATE_KEY, tuple(state))]
+    vision = specs.get(VISION_KEY)
+    if vision is not None:
+        parts.append((VISION_KEY, tuple(vision.names or ())))
+    return InputSelection(tuple(parts), privileged=privileged)
+
+
+def selection_of(config: Mapping[str, Any]) -> InputSelection | None:
+    """The checkpoint config's selection; None for checkpoints from before selections."""
+    sel = config.get(SELECTION_KEY)
+    return None if sel is None else InputSelection.from_json(sel)
+
+
+class Composer:
+    """``compose(obs) -> obs'``: the selection's parts concatenated under its target (the
+    source keys dropped), every other key unchanged; numpy arrays or torch tensors, any
+    leading batch/time axes."""
+
+    def __init__(self, selection: InputSelection, sources: Mapping[str, FeatureSpec]) -> None:
+        self.selection = selection
+        self.index = [(k, np.asarray(i, dtype=np.int64))
+                      for k, i in selection.indices(dict(sources))]
+        self.dim = sum(len(i) for _, i in self.index)
+
+    def __call__(self, obs: Mapping[str, Any]) -> dict[str, Any]:
+        missing = [k for k, _ in self.index if k not in obs]
+        if missing:
+            raise CheckpointError(f"the policy's inputs need observation key(s) {missing}; the "
+                                  f"observation has {sorted(obs)}")
+        parts = [obs[k][..., i] for k, i in self.index]
+        out = {k: v for k, v in obs.items() if k not in self.selection.keys}
+        if isinstance(parts[0], np.ndarray):
+            out[self.selection.target] = np.concatenate(parts, axis=-1)
+        else:
+            import torch
+
+            out[self.selection.target] = torch.cat(parts, dim=-1)
+        return out
+
+    def spec(self) -> FeatureSpec:
+        return FeatureSpec(self.selection.target, (self.dim,), self.selection.names)
+
+    def stats(self, stats: Mapping[str, Mapping[str, Any]]) -> dict[str, np.ndarray]:
+        """The composed vector's statistics: each source's, sliced element-wise."""
+        return {s: np.concatenate([np.asarray(stats[k][s], dtype=np.float32).reshape(-1)[i]
+                                   for k, i in self.index])
+                for s in ("mean", "std", "min", "max") if all(s in stats[k] for k, _ in self.index)}
+
+
+def needs_privileged(config: Mapping[str, Any], inputs: Mapping[str, Any] | None = None) -> bool:
+    """Whether a checkpoint reads the simulator's waypoint (trained with ``--privileged``, or
+    before input selections while reading ``observation.state``)."""
+    sel = selection_of(config)
+    if sel is not None:
+        return any(k == STATE_KEY and set(n) & set(PRIVILEGED_STATE_NAMES) for k, n in sel.parts)
+    if inputs is None:
+        inputs = (config.get("features") or {}).get("inputs") or {}
+    return STATE_KEY in inputs
+
+
+def check_deployable(policy_or_config: Any, robot: str, path: Any = None) -> None:
+    """Refuse (ConfigError) a checkpoint that needs the simulator's waypoint on ``robot="ros"``
+    (where it is NaN); a :class:`~sherlearn.policies.policy.Policy`, its config, or its folder."""
+    if robot != "ros":
+        return
+    if isinstance(policy_or_config, str | Path):
+        path = policy_or_config
+        config, inputs = _folder_config(Path(path))
+    else:
+        config = getattr(policy_or_config, "config", policy_or_config)
+        inputs = getattr(policy_or_config, "inputs", None)
+    if not needs_privileged(config or {}, inputs):
+        return
+    where = path if path is not None else getattr(policy_or_config, "path", "(config)")
+    raise ConfigError(f"checkpoint {where} was trained with --privileged (the simulator's "
+                      f"waypoint {', '.join(PRIVILEGED_STATE_NAMES)}, NaN on the real pair); "
+                      "retrain without --privileged to run it on the real pair")
+
+
+def _folder_config(folder: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """A checkpoint folder's config, read without loading weights (lerobot-train's own
+    folders: no selection, the whole observation.state)."""
+    from sherlearn.policies import lerobot_pretrained
+    from sherlearn.policies.checkpoint import read_config
+
+    if lerobot_pretrained.is_lerobot_pretrained(folder):
+        return {}, {STATE_KEY: None}
+    return read_config(folder), None
