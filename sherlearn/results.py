@@ -18,8 +18,10 @@ from numpy.typing import NDArray
 METRICS_FILE = "metrics.json"
 TRACES_DIR = "traces"
 TRACE_KEYS = ("observation.sclera_force", "safety.desired_force", "safety.afc_active",
-              "observation.tip_force")
-"""The per-tick columns a trace keeps beside ``time_s`` (for the force-trace figures)."""
+              "observation.tip_force", "safety.barrier_active", "safety.guards",
+              "safety.correction")
+"""The per-tick columns a trace keeps beside ``time_s`` (for the force-trace figures, and the
+safety layer's activity pooled over an eval's ticks: sherlearn.metrics.safe_by_itself)."""
 
 
 def trace_path(output: Path, index: int) -> Path:

@@ -71,7 +71,7 @@ def test_metrics_recomputed_from_the_recorded_dataset(run: tuple[Path, Path]) ->
         cols = {key: np.stack(table[rows][key]) for key in (
             "observation.sclera_force", "observation.tip_force", "observation.handle_wrench",
             "safety.afc_active", "safety.desired_force", "safety.barrier_active",
-            "safety.fault", "safety.correction")}
+            "safety.fault", "safety.correction", "safety.guards")}
         cols["timestamp"] = np.asarray(table[rows]["timestamp"])
         m = episode_metrics(cols, {"seed": conds[k]["seed"], "success": conds[k]["success"]},
                             dt_s=1.0 / ds.meta.fps)

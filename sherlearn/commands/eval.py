@@ -147,3 +147,7 @@ def _print_summary(m: dict[str, Any]) -> None:
           f"left {left['sclera_force_max_mN']['max']:.1f} mN; "
           f"time over {limit} mN right {r[over]['mean']:.2f}%, "
           f"left {left[over]['mean']:.2f}%")
+    from sherlearn.metrics import SAFE_BY_ITSELF_KEY, safe_by_itself_line
+
+    if m.get(SAFE_BY_ITSELF_KEY):
+        print(safe_by_itself_line(m[SAFE_BY_ITSELF_KEY]))

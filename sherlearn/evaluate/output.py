@@ -11,7 +11,7 @@ from typing import Any
 
 from sherlearn.errors import ConfigError
 from sherlearn.evaluate.jobs import EpisodeResult
-from sherlearn.metrics import aggregate
+from sherlearn.metrics import SAFE_BY_ITSELF_KEY, aggregate, jsonable, safe_by_itself
 from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.results import save_trace, trace_path, write_metrics
 
@@ -25,7 +25,9 @@ class EvalSummary:
 
 def metrics_document(results: Sequence[EpisodeResult], condition: dict[str, Any],
                      extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The metrics.json document: the aggregate (DESIGN.md section 4), the condition and
+    """The metrics.json document: the aggregate (DESIGN.md section 4), the condition,
+    ``safe_by_itself`` (the barrier's and each guard's % of ticks and the correction, per arm,
+    pooled over every tick of every episode: sherlearn.metrics.safe_by_itself) and
     ``per_episode`` (seed, success and each arm's figures)."""
     per = []
     for r in results:
@@ -40,6 +42,7 @@ def metrics_document(results: Sequence[EpisodeResult], condition: dict[str, Any]
         per.append(row)
     doc = {"format": "sherlearn.eval/1", "condition": condition, **(extra or {}),
            **aggregate([r.metrics for r in results])}
+    doc[SAFE_BY_ITSELF_KEY] = jsonable(safe_by_itself([r.trace for r in results]))
     doc["per_episode"] = per
     return doc
 

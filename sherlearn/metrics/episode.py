@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sherlearn.metrics.guarding import guard_figures
 from sherlearn.metrics.limits import Limits
 from sherlearn.params import ARMS
 
@@ -46,6 +47,17 @@ class ArmMetrics:
     pct_time_intervened: float  # fault, AFC, barrier or a correction > 1e-4
     fault_ticks: float
     qp_failures: float  # ticks with a QP failure or infeasibility (fault 3 or 4)
+    # % of ticks each guard bound the command (safety.guards bit i, sherlearn.metrics.guarding)
+    pct_time_guard_sclera: float = math.nan
+    pct_time_guard_retina: float = math.nan
+    pct_time_guard_tip_force: float = math.nan
+    pct_time_guard_near_retina_speed: float = math.nan
+    pct_time_guard_depth: float = math.nan
+    pct_time_guard_port_accel: float = math.nan
+    pct_time_guarded: float = math.nan  # any guard bit or the barrier
+    correction_mean_mps: float = math.nan  # safety.correction [m/s, weighted]
+    correction_p95_mps: float = math.nan
+    correction_max_mps: float = math.nan
 
     def to_dict(self, limits: Limits | None = None) -> dict[str, float]:
         """The JSON layout: the time-over figures named after ``limits`` (default limits)."""
@@ -216,6 +228,7 @@ def arm_metrics(columns: Mapping[str, Any], arm: str,
         fault_ticks=float(np.sum(fault_arm != 0)) if fault_arm is not None else nan,
         qp_failures=float(np.sum(np.isin(fault_arm, QP_FAULTS))) if fault_arm is not None
         else nan,
+        **guard_figures(columns, arm),
     )
 
 

@@ -30,7 +30,7 @@ Columns = dict[str, NDArray[np.float64]]
 METRIC_COLUMNS = ("timestamp", "observation.sclera_force", "observation.sclera_force_norm",
                   "observation.tip_force", "observation.handle_wrench", "safety.afc_active",
                   "safety.desired_force", "safety.barrier_active", "safety.fault",
-                  "safety.correction")
+                  "safety.correction", "safety.guards")
 OUTCOME_KEYS = frozenset({"seed", "success", "completion_time_s", "pins_touched",
                           "retina_contacts", "tracking_error_mean_um", "tracking_error_max_um"})
 PRIMARY_KEYS = ("posture", "mode")
