@@ -216,6 +216,7 @@ class CheckpointConfig(AgentConfig):
         return f"checkpoint:{self.path}"
 
     def build(self, ctx: AgentContext) -> Any:
+        from sherlearn.policies.camera import with_cameras
         from sherlearn.policies.loader import load_policy
         from sherlearn.policies.policy import at_control_rate
 
@@ -224,7 +225,8 @@ class CheckpointConfig(AgentConfig):
         except (ValueError, KeyError, FileNotFoundError, OSError) as err:
             msg = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise ConfigError(f"cannot load the checkpoint {self.path}: {msg}") from None
-        return at_control_rate(policy, round(1.0 / ctx.control_dt_s))
+        # a camera input is rendered when the policy is asked (inside AtRate: at its rate)
+        return at_control_rate(with_cameras(policy), round(1.0 / ctx.control_dt_s))
 
 
 def _first_line(err: BaseException) -> str:

@@ -2,7 +2,10 @@
 
     observation.state         -> lerobot OBS_STATE        (FeatureType.STATE)
     observation.sclera_force  -> OBS_ENV_STATE            (FeatureType.ENV)
-    observation.images.*      -> VISUAL (only with images=True and a dataset that has them)
+    observation.images.*      -> VISUAL (``train --images``: the dataset's decoded video frames,
+                                 float (C, H, W) in [0, 1]; at run time the camera's frame,
+                                 (H, W, 3) uint8 as recorded; MEAN_STD with lerobot's per-channel
+                                 statistics; lerobot's ResNet-18 without pretrained weights)
     action                    -> ACTION: the nominal twist
 
 lerobot's models and losses are used unchanged (``ACTPolicy.forward``: L1 + KL of its VAE;
@@ -37,6 +40,11 @@ from sherlearn.policies.specs import ACTION_KEY
 
 STATE, FORCE = "observation.state", "observation.sclera_force"
 ENV_STATE = "observation.environment_state"  # lerobot's key for the sclera force here
+IMAGE_PREFIX = "observation.images."  # lerobot's camera keys (VISUAL)
+
+
+def is_image(key: str) -> bool:
+    return key.startswith(IMAGE_PREFIX)
 
 # lerobot config overrides, per kind (CPU-sized; no pretrained backbone: nothing downloads)
 ACT_DEFAULTS: dict[str, Any] = {
@@ -62,7 +70,7 @@ def lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dic
         if key == ACTION_KEY:
             continue
         ftype = (FeatureType.STATE if key == STATE else FeatureType.ENV if key == ENV_STATE
-                 else FeatureType.VISUAL)
+                 else FeatureType.VISUAL)  # a camera: (C, H, W)
         inputs[key] = PolicyFeature(type=ftype, shape=tuple(shape))
     outputs = {ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=tuple(shapes[ACTION_KEY]))}
     common = {"input_features": inputs, "output_features": outputs, "device": "cpu",
@@ -75,6 +83,8 @@ def lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dic
 
     over = dict(overrides)
     over["down_dims"] = tuple(over["down_dims"])
+    if over.get("crop_shape") is not None:  # --images: JSON's list, lerobot's tuple
+        over["crop_shape"] = tuple(over["crop_shape"])
     return DiffusionConfig(**common, **over)
 
 
@@ -110,7 +120,7 @@ def _norm_stats(kind: str, stats: dict[str, dict[str, Any]]) -> dict[str, dict[s
     """lerobot's modes as mean/std: ACT MEAN_STD; diffusion MIN_MAX (state, action) to [-1, 1]."""
     out = {}
     for key, st in stats.items():
-        if kind == "diffusion" and not key.startswith("observation.images"):
+        if kind == "diffusion" and not is_image(key):
             lo, hi = np.asarray(st["min"]), np.asarray(st["max"])
             out[key] = {"mean": (hi + lo) / 2, "std": (hi - lo) / 2}
         else:
@@ -126,15 +136,20 @@ class LerobotModule(nn.Module):
         super().__init__()
         self.kind = kind
         self.policy = _policy_class(kind)(lr_config)
-        flat = {k: int(np.prod(s)) for k, s in shapes.items() if not k.startswith("observation.images")}
+        # a camera is normalised per channel: its (C,) statistics
+        flat = {k: int(s[0]) if is_image(k) else int(np.prod(s)) for k, s in shapes.items()}
         self.norm = Normalizer(stats=_norm_stats(kind, stats) if stats else None, shapes=flat)
-        self.keys = [k for k in flat if k != ACTION_KEY]
+        self.keys = [k for k in flat if k != ACTION_KEY and not is_image(k)]
+        self.image_keys = [k for k in flat if is_image(k)]
 
     def normalise(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         out = dict(batch)
         for k in (*self.keys, ACTION_KEY):
             if k in out:
                 out[k] = self.norm(k, out[k])
+        for k in self.image_keys:  # (..., C, H, W) in [0, 1]
+            if k in out:
+                out[k] = (out[k] - self.norm.mean(k)[:, None, None]) / self.norm.std(k)[:, None, None]
         return out
 
     def lerobot_stats(self) -> dict[str, dict[str, torch.Tensor]]:
@@ -149,6 +164,9 @@ class LerobotModule(nn.Module):
         lr_eps = 1e-8  # lerobot's NormalizerProcessorStep default
         modes = self.policy.config.normalization_mapping
         out: dict[str, dict[str, torch.Tensor]] = {}
+        for key in self.image_keys:  # MEAN_STD, lerobot's (C, 1, 1) layout
+            mean, std = self.norm.mean(key), self.norm.std(key)
+            out[key] = {"mean": mean[:, None, None], "std": std[:, None, None] - lr_eps}
         for key in (*self.keys, ACTION_KEY):
             mean, half = self.norm.mean(key), self.norm.std(key)  # std() includes our eps
             ftype = "ACTION" if key == ACTION_KEY else "ENV" if key == ENV_STATE else "STATE"
@@ -187,6 +205,8 @@ class LerobotActor:
     def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         batch = {STATE: torch.as_tensor(obs[STATE])[None],
                  ENV_STATE: torch.as_tensor(obs[FORCE])[None]}
+        for k in self.module.image_keys:  # the camera's (H, W, 3) frame, 0..255
+            batch[k] = torch.as_tensor(obs[k]).permute(2, 0, 1)[None].float() / 255.0
         action = self.module.policy.select_action(self.module.normalise(batch))
         return self.module.norm.inverse(ACTION_KEY, action)[0].numpy()
 

@@ -169,6 +169,8 @@ def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: Featur
             want_spec: FeatureSpec | None = contract_features()[ACTION_KEY]
         else:
             want_spec = want.get(key)
+        if want_spec is None and key.startswith("observation.images."):
+            continue  # a camera: rendered at the checkpoint's size (policies.camera)
         if want_spec is None:
             problems.append(f"{key!r} is not in the environment's features "
                             f"({sorted(want)})")

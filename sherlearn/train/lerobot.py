@@ -1,10 +1,16 @@
 """lerobot's ACT and diffusion as learners: the columns of a dataset sampled in lerobot's
 windows (``action_delta_indices``, ``observation_delta_indices``) for
 :func:`sherlearn.train.loop.fit`; the model is
-:class:`sherlearn.policies.lerobot_policies.LerobotModule` (lerobot's own loss)."""
+:class:`sherlearn.policies.lerobot_policies.LerobotModule` (lerobot's own loss).
+
+With ``--images`` the dataset's camera features (``observation.images.microscope``) are decoded
+into memory once (:mod:`sherlearn.train.frames`, uint8) and sampled with the same windows, as
+float (C, H, W) in [0, 1] (lerobot's VISUAL layout); diffusion crops them (random at training,
+centred at run time: lerobot's ``crop_shape``, 7/8 of the side as in its PushT example)."""
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,8 +27,11 @@ from sherlearn.policies.lerobot_policies import (
     LerobotModule,
     lerobot_config,
 )
-from sherlearn.policies.specs import ACTION_KEY
+from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
 from sherlearn.train.data import Columns, window
+from sherlearn.train.frames import Frames
+
+CROP_FRACTION = 0.875  # diffusion's crop of a camera frame (lerobot's PushT: 84 of 96 px)
 
 
 @dataclass
@@ -33,16 +42,13 @@ class LerobotLearner:
     columns: Columns
     overrides: dict[str, Any]
     module: LerobotModule
+    frames: Frames | None = None  # --images: the camera features, row k = columns row k
 
     @classmethod
     def create(cls, kind: str, columns: Columns, chunk: int | None = None,
                n_action_steps: int | None = None, images: bool = False,
                temporal_ensemble: float | None = None) -> LerobotLearner:
-        if images:
-            if not columns.image_keys:
-                raise ConfigError(f"--images: dataset {columns.root} has no camera features")
-            raise ConfigError("--images: camera features are not wired into the in-memory "
-                              "sampler yet; train state-only (drop --images)")
+        frames = _camera_frames(columns) if images else None
         over = dict(ACT_DEFAULTS if kind == "act" else DIFFUSION_DEFAULTS)
         size_key = "chunk_size" if kind == "act" else "horizon"
         if chunk:
@@ -59,11 +65,17 @@ class LerobotLearner:
                   ACTION_KEY: columns.specs[ACTION_KEY].shape}
         stats = {STATE: columns.stats[STATE], ENV_STATE: columns.stats[FORCE],
                  ACTION_KEY: columns.stats[ACTION_KEY]}
+        if frames is not None:
+            shapes.update({k: frames.shape(k) for k in frames.arrays})
+            stats.update(frames.stats)
+            if kind == "diffusion" and over.get("crop_shape") is None:
+                _, h, w = frames.shape(next(iter(frames.arrays)))
+                over["crop_shape"] = [round(CROP_FRACTION * h), round(CROP_FRACTION * w)]
         try:
             lr_cfg = lerobot_config(kind, shapes, over)
         except (ValueError, NotImplementedError) as err:
             raise ConfigError(f"lerobot {kind} config: {err}") from err
-        return cls(kind, columns, over, LerobotModule(kind, lr_cfg, shapes, stats))
+        return cls(kind, columns, over, LerobotModule(kind, lr_cfg, shapes, stats), frames)
 
     @property
     def _cfg(self) -> Any:
@@ -82,19 +94,59 @@ class LerobotLearner:
             else:
                 val, _ = window(c.arrays[src], idx, np.asarray(obs_offsets), c.ep_start, c.ep_end)
                 out[dst] = torch.from_numpy(val)
+        out.update(self.camera_batch(idx))
+        return out
+
+    def camera_batch(self, idx: np.ndarray) -> dict[str, torch.Tensor]:
+        """The camera frames of rows ``idx`` (with the observation window, if the policy has
+        one), float in [0, 1]: (B, C, H, W) or (B, T, C, H, W); empty without ``--images``."""
+        if self.frames is None:
+            return {}
+        c, offsets = self.columns, self._cfg.observation_delta_indices
+        out = {}
+        for key, arr in self.frames.arrays.items():
+            val = arr[idx] if offsets is None else \
+                window(arr, idx, np.asarray(offsets), c.ep_start, c.ep_end)[0]
+            out[key] = torch.from_numpy(val).float().div_(255.0)
+        return out
+
+    def _camera_specs(self) -> dict[str, FeatureSpec]:
+        """The camera inputs as the policy reads them at run time: (H, W, 3) uint8 frames."""
+        if self.frames is None:
+            return {}
+        out = {}
+        for k in self.frames.arrays:
+            ch, h, w = self.frames.shape(k)
+            out[k] = FeatureSpec(k, (h, w, ch), ("height", "width", "channels"))
         return out
 
     def checkpoint_config(self) -> dict[str, Any]:
         specs = self.columns.specs
         return {
             "kind": self.kind,
-            "features": {"inputs": self.columns.input_features((STATE, FORCE)),
+            "features": {"inputs": {**self.columns.input_features((STATE, FORCE)),
+                                    **{k: v.to_json() for k, v in self._camera_specs().items()}},
                          "action": specs[ACTION_KEY].to_json()},
             **self.columns.selection_config(),
             "model": {"lerobot_overrides": self.overrides,
                       "lerobot_type": self._cfg.type,
                       "shapes": {STATE: list(specs[STATE].shape), ENV_STATE: list(specs[FORCE].shape),
-                                 ACTION_KEY: list(specs[ACTION_KEY].shape)}},
+                                 ACTION_KEY: list(specs[ACTION_KEY].shape),
+                                 **{k: list(self.frames.shape(k)) for k in
+                                    (self.frames.arrays if self.frames else ())}}},
             "dataset": {"root": self.columns.root, "frames": self.columns.num_frames,
                         "episodes": self.columns.num_episodes, "fps": self.columns.fps},
         }
+
+
+def _camera_frames(columns: Columns) -> Frames:
+    """``--images``: the dataset's camera features decoded for ``columns``' rows."""
+    from sherlearn.train.frames import load_frames
+
+    if not columns.image_keys:
+        raise ConfigError(f"--images: dataset {columns.root} has no camera features; record "
+                          "one with `sherlearn record --video`")
+    frames = load_frames(columns)
+    print(f"--images: decoded {', '.join(frames.arrays)} for {columns.num_frames} frames "
+          f"({frames.nbytes / 2**20:.0f} MiB in memory)", file=sys.stderr)
+    return frames
