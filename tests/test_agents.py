@@ -180,7 +180,7 @@ def test_record_old_spellings_are_aliases(tmp_path: Path,
     w = who("--agent", "operator:bmac:standing")
     assert (w.agent, w.label, w.mode, w.posture, w.note) == (
         OperatorConfig("bmac", "standing"), "operator:bmac:standing", "bmac", "standing", None)
-    assert who().agent == ScriptedConfig() and who().note is None
+    assert who().agent == parse_agent("expert") and who().note is None  # issue 16's default
     assert who("--operator", "scripted").note == ("--operator", "--agent scripted")
     with pytest.raises(ConfigError, match="--operator"):
         who("--operator", "nobody")

@@ -169,3 +169,24 @@ def deprecated(command: str, old: str, new: str) -> None:
     import sys
 
     print(f"sherlearn {command}: {old} is deprecated; use {new}", file=sys.stderr)
+
+
+# -------------------------------------------------------------------------- the task version
+def add_version_argument(parser: argparse.ArgumentParser, default: str = "v1") -> None:
+    """``--version v0|v1``, the simulated task (the choices of ``sherlearn.env.factory``);
+    :func:`resolve_version` gives its value (``default`` on the simulated pair)."""
+    from sherlearn.env.factory import VERSIONS
+
+    parser.add_argument("--version", choices=VERSIONS, default=None,
+                        help=f"the task: v0 (the paper's phantom) or v1 (the surgical port and "
+                        f"orbit, generated vessel layouts, the microscope's view) (default "
+                        f"{default}; with --robot ros the real pair's own task, v0)")
+
+
+def resolve_version(args: argparse.Namespace, default: str = "v1") -> str:
+    """``--version``, or ``default`` (v0 with ``--robot ros``); v1 with ``--robot ros`` is
+    refused (a simulated world)."""
+    ros = getattr(args, "robot", "sim") == "ros"
+    if args.version == "v1" and ros:
+        raise ConfigError("--version v1 is a simulated world; drop it with --robot ros")
+    return str(args.version or ("v0" if ros else default))

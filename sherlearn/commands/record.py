@@ -10,6 +10,7 @@ from typing import Any
 from sherlearn.commands._args import (
     add_agent_argument,
     add_safety_argument,
+    add_version_argument,
     check_input,
     check_new_file,
     check_output_folder,
@@ -18,31 +19,43 @@ from sherlearn.commands._args import (
     nonnegative_float,
     positive_float,
     positive_int,
+    resolve_version,
     seed,
 )
 from sherlearn.params import CONTROL_RATE_HZ
+
+DEFAULT_AGENT = "expert"
+"""Who drives by default: the human-like expert (sherlearn.teleop.expert), issue 16."""
+VIDEO_FPS = 25
+"""The dataset's (and so the microscope video's) fps with ``--video`` unless ``--fps``."""
+VIDEO_SIZE = (96, 96)
+"""The microscope image's default (height, width) [px]: CPU-sized for image policies."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "record", help="record episodes into a LeRobot v3.0 dataset (+ a full-rate MCAP log)",
-        description="Record episodes on the simulated SHER pair (default: the scripted "
-        "surgeon, BMAT, sitting) with the safety layer in the loop, into a LeRobot v3.0 "
-        "dataset that stores the nominal command as `action` and the safety layer's decision "
-        "as `safety.*`, plus a full-rate MCAP log beside it. Keys when a terminal is attached: "
+        description="Record episodes on the simulated SHER pair (default: the human-like "
+        "expert in the surgical world v1, BMAT, sitting) with the safety layer in the loop, "
+        "into a LeRobot v3.0 dataset that stores the nominal command as `action` and the "
+        "safety layer's decision as `safety.*` (and `observation.vision`, the microscope "
+        "detector's output, where the world runs its vision step: v1), plus a full-rate MCAP "
+        "log beside it. Keys when a terminal is attached: "
         "right arrow = end the episode early (saved), left arrow = re-record it, esc = stop. "
         "Ctrl-C discards only the episode in progress.",
     )
     from sherlearn.env.factory import add_robot_arguments
 
     add_robot_arguments(p)
+    add_version_argument(p, default="v1")
     p.add_argument("--episodes", type=positive_int, default=1, help="episodes to save (default 1)")
     p.add_argument("--root", type=Path, required=True, help="dataset folder")
     p.add_argument("--repo-id", default="sherlearn/demos",
                    help="dataset repo id (a label offline; default sherlearn/demos)")
-    p.add_argument("--fps", type=positive_int, default=CONTROL_RATE_HZ,
+    p.add_argument("--fps", type=positive_int, default=None,
                    help=f"dataset fps; must divide the {CONTROL_RATE_HZ} Hz control rate "
-                   f"(default {CONTROL_RATE_HZ})")
+                   f"(default {CONTROL_RATE_HZ}; {VIDEO_FPS} with --video: the microscope "
+                   "video's rate, the dataset's too)")
     p.add_argument("--seed", type=seed, default=0,
                    help="seed of episode 0; episode i uses seed+i (default 0)")
     add_safety_argument(p)
@@ -62,7 +75,8 @@ def _who_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"operator posture, recorded with each episode (default {POSTURES[0]}; "
                    "an operator agent sets its own)")
     who = p.add_mutually_exclusive_group()
-    add_agent_argument(who, default="scripted")
+    add_agent_argument(who, default=f"{DEFAULT_AGENT}, the human-like demonstrator; scripted: "
+                       "the v0 datasets' surgeon")
     who.add_argument("--operator", default=None, metavar="NAME",
                      help="the older spelling of --agent: scripted, simulated (the simulated "
                      "surgeon of --mode and --posture, seeded by --seed), another registered "
@@ -72,14 +86,16 @@ def _who_arguments(p: argparse.ArgumentParser) -> None:
 def _session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="append to the dataset at --root (fps, features, robot type must match)")
-    p.add_argument("--episode-time-s", type=positive_float, default=60.0,
-                   help="longest episode in seconds (default 60)")
+    p.add_argument("--episode-time-s", type=positive_float, default=None,
+                   help="longest episode in seconds (default 60 on v0, 120 on v1)")
     p.add_argument("--reset-time-s", type=nonnegative_float, default=0.0,
                    help="reset phase between episodes in seconds (default 0)")
     p.add_argument("--video", action="store_true",
-                   help="also record observation.images.microscope (MUJOCO_GL=egl)")
-    p.add_argument("--video-size", type=positive_int, nargs=2, default=[240, 240],
-                   metavar=("H", "W"), help="microscope image size (default 240 240)")
+                   help="also record observation.images.microscope, a lerobot video feature "
+                   f"at the dataset's fps (default {VIDEO_FPS}) (MUJOCO_GL=egl)")
+    p.add_argument("--video-size", type=positive_int, nargs=2, default=list(VIDEO_SIZE),
+                   metavar=("H", "W"), help="microscope image size in pixels (default "
+                   f"{VIDEO_SIZE[0]} {VIDEO_SIZE[1]})")
     p.add_argument("--log", type=Path, default=None,
                    help="MCAP log file (default <root>.logs/session-<UTC>.mcap)")
     p.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
@@ -100,6 +116,7 @@ def _check(args: argparse.Namespace) -> None:
         check_output_folder(args.root, "--root", hint="--resume to append to it")
     if args.log is not None and not args.no_log:
         check_new_file(args.log, "--log")
+    resolve_version(args)  # v1 with --robot ros: refuse it here
 
 
 @dataclass(frozen=True)
@@ -126,7 +143,7 @@ def _who(args: argparse.Namespace) -> Who:
             return Who(agent, agent.spec(), agent.mode, agent.posture)
         return Who(agent, args.agent, args.mode, args.posture)
     if args.operator is None:
-        return Who(parse_agent("scripted"), "scripted", args.mode, args.posture)
+        return Who(parse_agent(DEFAULT_AGENT), DEFAULT_AGENT, args.mode, args.posture)
     if args.operator == "simulated":
         agent = OperatorConfig(args.mode, args.posture, surgeon_seed=args.seed)
         return Who(agent, "simulated", args.mode, args.posture,
@@ -163,9 +180,11 @@ def run(args: argparse.Namespace) -> int:
     from sherlearn.agents.builtin import check_deployable
 
     check_deployable(who.agent, args.robot)  # no simulator's waypoint on the real pair
+    fps = args.fps or (VIDEO_FPS if args.video else CONTROL_RATE_HZ)
     cfg = RecordConfig(
-        root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=args.fps,
-        seed=args.seed, safety=args.safety, mode=who.mode, posture=who.posture,
+        root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=fps,
+        version=resolve_version(args), seed=args.seed, safety=args.safety, mode=who.mode,
+        posture=who.posture,
         operator=who.label, resume=args.resume, episode_time_s=args.episode_time_s,
         reset_time_s=args.reset_time_s, video=args.video, video_size=tuple(args.video_size),
         log=not args.no_log, log_path=args.log, keyboard=False if args.no_keyboard else None,

@@ -22,8 +22,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -32,102 +31,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
-from sherlearn.params import CONTROL_RATE_HZ
+from sherlearn.features import VISION_FEATURE
+from sherlearn.record.config import RecordConfig, RecordResult
 from sherlearn.record.controls import Controls, reset_phase
 from sherlearn.record.dataset import (
-    DEFAULT_REPO_ID,
-    DEFAULT_ROBOT_TYPE,
     MICROSCOPE_KEY,
     EpisodeWriter,
     dataset_features,
 )
 from sherlearn.robot.runner import EpisodeHooks, run_episode
-from sherlearn.safety import SafetyMode
 
-SAFETY_MODES = SafetyMode.names()
 __all__ = ["Controls", "RecordConfig", "RecordResult", "record_session"]
-
-
-@dataclass(frozen=True)
-class RecordConfig:
-    """What ``sherlearn record`` records. Validated when built.
-
-    Attributes:
-        root: dataset folder. repo_id: its label (``LeRobotDataset(repo_id, root=...)``).
-        episodes: episodes to save in this session.
-        fps: dataset frame rate; must divide the control rate (params.CONTROL_RATE_HZ)
-            exactly.
-        seed: seed of dataset episode 0; episode i uses ``seed + i`` (a re-record reuses it).
-        safety, mode, posture, operator: the condition, recorded with each episode
-            (operator: how the caller named the agent, e.g. ``scripted``; the agent registry
-            that builds it checks mode and posture).
-        episode_time_s: longest episode (the trial's time limit) [s].
-        reset_time_s: pause between episodes [s] (right arrow skips it).
-        video: record ``observation.images.microscope`` (offscreen, MUJOCO_GL=egl).
-        log: write the full-rate MCAP log; log_path: where (default beside the dataset,
-            ``<root>.logs/session-<UTC time>.mcap``).
-        keyboard: listen for right/left/escape (None: when stdin is a TTY).
-        checkpoint_every: commit the dataset every N saved episodes (1: kill-safe).
-    """
-
-    root: Path
-    repo_id: str = DEFAULT_REPO_ID
-    episodes: int = 1
-    fps: int = CONTROL_RATE_HZ
-    seed: int = 0
-    safety: str = "barrier"
-    mode: str = "bmat"
-    posture: str = "sitting"
-    operator: str = "scripted"
-    resume: bool = False
-    episode_time_s: float = 60.0
-    reset_time_s: float = 0.0
-    video: bool = False
-    video_size: tuple[int, int] = (240, 240)
-    log: bool = True
-    log_path: Path | None = None
-    keyboard: bool | None = None
-    progress: bool = True
-    checkpoint_every: int = 1
-    robot_type: str = DEFAULT_ROBOT_TYPE
-
-    def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
-        if self.safety not in SAFETY_MODES:
-            raise ConfigError(f"unknown safety mode {self.safety!r}; choose one of: "
-                              f"{', '.join(SAFETY_MODES)}")
-        if not (self.episode_time_s > 0 and math.isfinite(self.episode_time_s)):
-            raise ConfigError(f"--episode-time-s must be positive, got {self.episode_time_s}")
-        if not (self.reset_time_s >= 0 and math.isfinite(self.reset_time_s)):
-            raise ConfigError(f"--reset-time-s must be >= 0, got {self.reset_time_s}")
-        if self.checkpoint_every < 1:
-            raise ConfigError("--checkpoint-every must be >= 1")
-
-    def stride(self, control_rate_hz: float) -> int:
-        """Control ticks per dataset frame."""
-        ratio = control_rate_hz / self.fps if self.fps > 0 else 0.0
-        stride = round(ratio)
-        if self.fps < 1 or stride < 1 or abs(ratio - stride) > 1e-9:
-            n = round(control_rate_hz)
-            valid = [d for d in range(n, 0, -1) if n % d == 0]
-            raise ConfigError(f"--fps {self.fps} does not divide the {control_rate_hz:g} Hz "
-                              f"control rate; choose one of: {', '.join(map(str, valid))}")
-        return stride
-
-    def default_log_path(self) -> Path:
-        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
-        return self.root.parent / f"{self.root.name}.logs" / f"session-{stamp}.mcap"
-
-
-@dataclass
-class RecordResult:
-    saved: list[int] = field(default_factory=list)
-    discarded: int = 0
-    log_path: Path | None = None
-    stopped: bool = False
-    total_episodes: int = 0
-    recovered: list[str] = field(default_factory=list)
 
 
 BAR_FORMAT = ("{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
@@ -146,7 +60,14 @@ def _make_env(cfg: RecordConfig) -> Any:
     if cfg.video:
         video = {"render_mode": "rgb_array", "height": cfg.video_size[0],
                  "width": cfg.video_size[1]}
-    return make_env(EnvConfig(safety=cfg.safety, time_limit_s=cfg.episode_time_s, **video))
+    return make_env(EnvConfig(safety=cfg.safety, time_limit_s=cfg.episode_time_s,
+                              version=cfg.version, **video))
+
+
+def has_vision(env: Any) -> bool:
+    """The environment's observation has ``observation.vision`` (its vision step is on)."""
+    spaces = getattr(getattr(env, "observation_space", None), "spaces", None)
+    return isinstance(spaces, Mapping) and VISION_FEATURE.key in spaces
 
 
 def _render(env: Any) -> NDArray[np.uint8]:
@@ -187,7 +108,8 @@ class _Session:
         self.cfg, self.env, self.out = cfg, env, out
         self.dt = float(env.control_dt_s)
         self.stride = cfg.stride(1.0 / self.dt)
-        self.writer = _open_writer(cfg)
+        self.vision = has_vision(env)
+        self.writer = _open_writer(cfg, self.vision)
         self.result = RecordResult(recovered=list(self.writer.recovered))
         for line in self.writer.recovered:
             print(f"recovered an interrupted save: {line}", file=out)
@@ -195,7 +117,7 @@ class _Session:
         self.log: Any = None
         if cfg.log:
             self.result.log_path = cfg.log_path or cfg.default_log_path()
-            self.log = _open_log(cfg, env, self.dt, self.result.log_path)
+            self.log = _open_log(cfg, env, self.dt, self.result.log_path, self.vision)
         self.in_episode = False
         self.attempt = -1  # attempts this session (saved, re-recorded or interrupted)
 
@@ -282,25 +204,27 @@ class _Session:
         return self.result
 
 
-def _open_writer(cfg: RecordConfig) -> EpisodeWriter:
-    """A new dataset at ``cfg.root``, or the one there with ``cfg.resume``."""
+def _open_writer(cfg: RecordConfig, vision: bool) -> EpisodeWriter:
+    """A new dataset at ``cfg.root``, or the one there with ``cfg.resume``; ``vision``: with
+    ``observation.vision`` (a resumed dataset without it goes on without it)."""
+    feats = dataset_features(cfg.video, cfg.video_size, vision=vision)
     if cfg.resume:
-        feats = dataset_features(cfg.video, cfg.video_size)
         return EpisodeWriter.resume(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type, feats,
                                     checkpoint_every=cfg.checkpoint_every)
     return EpisodeWriter.create(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type,
-                                use_video=cfg.video, video_size=cfg.video_size,
+                                use_video=cfg.video, features=feats,
                                 checkpoint_every=cfg.checkpoint_every)
 
 
-def _open_log(cfg: RecordConfig, env: Any, dt: float, path: Path) -> Any:
+def _open_log(cfg: RecordConfig, env: Any, dt: float, path: Path, vision: bool) -> Any:
     """The session's full-rate MCAP log at ``path``."""
     from sherlearn.record.foxglove_msgs import scene_of
     from sherlearn.record.mcap_log import SessionLog
 
     return SessionLog(path, dt, {
         "dataset_fps": cfg.fps, "repo_id": cfg.repo_id, "robot_type": cfg.robot_type,
-        "dataset_root": str(cfg.root), "features": dataset_features()}, scene=scene_of(env))
+        "dataset_root": str(cfg.root), "features": dataset_features(vision=vision)},
+        scene=scene_of(env))
 
 
 class _Take:
@@ -327,7 +251,7 @@ class _Take:
         """Open the attempt: its condition, the log's attempt, the first image, the bar."""
         s, cfg = self.s, self.s.cfg
         self.task = info["task"]
-        self.cond = _condition(cfg, self.seed, s.dt, info)
+        self.cond = _condition(cfg, self.seed, s.dt, s.env, info)
         s.attempt += 1
         if s.log is not None and s.result.log_path is not None:
             s.log.start_attempt(self.task, self.cond)
@@ -371,14 +295,22 @@ class _Take:
         self.bar.close()
 
 
-def _condition(cfg: RecordConfig, seed: int, dt: float, info: dict[str, Any]) -> dict[str, Any]:
-    """The episode's condition as recorded with it (the saved fields are added at the end)."""
-    return {"mode": cfg.mode, "posture": cfg.posture, "operator": cfg.operator,
+def _condition(cfg: RecordConfig, seed: int, dt: float, env: Any,
+               info: dict[str, Any]) -> dict[str, Any]:
+    """The episode's condition as recorded with it (the saved fields are added at the end);
+    ``version`` only off v0 (v0's conditions stay as they were)."""
+    limit = cfg.episode_time_s
+    if limit is None:
+        limit = float(getattr(env, "time_limit_s", env.max_steps * dt))
+    cond = {"mode": cfg.mode, "posture": cfg.posture, "operator": cfg.operator,
             "seed": seed, "safety": cfg.safety, "fps": cfg.fps,
-            "control_rate_hz": 1.0 / dt, "episode_time_s": cfg.episode_time_s,
+            "control_rate_hz": 1.0 / dt, "episode_time_s": limit,
             "task": info["task"], "vessel_order": list(info["vessel_order"]),
             "source": "sherlearn record",
             "recorded_utc": datetime.now(UTC).isoformat(timespec="seconds")}
+    if cfg.version != "v0":
+        cond["version"] = cfg.version
+    return cond
 
 
 def _progress_bar(cfg: RecordConfig, env: Any, dt: float, saved: int, index: int,

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from sherlearn.features import OPTIONAL, lerobot_features
+from sherlearn.features import OPTIONAL, VISION_FEATURE, lerobot_features
 
 SIDECAR = "meta/sherlearn.json"
 SIDECAR_FORMAT = 1
@@ -25,17 +25,25 @@ LEROBOT_DEFAULT_KEYS = ("timestamp", "frame_index", "episode_index", "index", "t
 #: ``data_files_size_in_mb`` of state-only datasets: below any file's size, so lerobot's rotation
 #: rule (``size + expected >= limit``) puts every episode in files of its own.
 ONE_FILE_PER_EPISODE_MB = 1e-6
+RESUMABLE_WITHOUT: frozenset[str] = OPTIONAL | {VISION_FEATURE.key}
+"""Features a dataset recorded before them may lack: ``--resume`` goes on without them there
+(:data:`sherlearn.features.OPTIONAL`, and ``observation.vision``, which the environment's vision
+step adds: v0 datasets and those from before it have none)."""
 
 
-def dataset_features(use_video: bool = False,
-                     video_size: tuple[int, int] = (480, 480)) -> dict[str, dict[str, Any]]:
+def dataset_features(use_video: bool = False, video_size: tuple[int, int] = (480, 480),
+                     vision: bool = False) -> dict[str, dict[str, Any]]:
     """The ``features`` of a sherlearn dataset: the state features, plus the microscope video.
 
     Args:
         use_video: add ``observation.images.microscope`` (dtype ``video``).
         video_size: (height, width) of the microscope image [px].
+        vision: add ``observation.vision`` (:data:`sherlearn.features.VISION_FEATURE`: the
+            environment's vision step, where its observation has it).
     """
     feats = lerobot_features()
+    if vision:
+        feats[VISION_FEATURE.key] = VISION_FEATURE.lerobot()
     if use_video:
         h, w = video_size
         feats[MICROSCOPE_KEY] = {"dtype": "video", "shape": (h, w, 3),
@@ -88,7 +96,8 @@ def resume_problems(info: Mapping[str, Any], fps: int, robot_type: str,
     want = features if features is not None else dataset_features()
     # features added since the dataset was recorded, derived or report-only: its new
     # episodes go on without them (every other difference is refused)
-    want = {k: v for k, v in want.items() if k in info["features"] or k not in OPTIONAL}
+    want = {k: v for k, v in want.items()
+            if k in info["features"] or k not in RESUMABLE_WITHOUT}
     problems = []
     if int(info["fps"]) != int(fps):
         problems.append(f"fps: dataset {info['fps']}, asked {fps}")

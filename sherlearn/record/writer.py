@@ -34,7 +34,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
-from sherlearn.features import OPTIONAL
 from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.record import files
 from sherlearn.record.commit import Commits
@@ -63,6 +62,7 @@ from sherlearn.record.spec import (
     DEFAULT_ROBOT_TYPE,
     LEROBOT_DEFAULT_KEYS,
     ONE_FILE_PER_EPISODE_MB,
+    RESUMABLE_WITHOUT,
     dataset_features,
     resume_problems,
     state_only,
@@ -111,7 +111,7 @@ class EpisodeWriter:
         self._prefetch_enabled = prefetch
         self._held: list[dict[str, Any]] = []  # frames added while the dataset reopens
         self._all_features = dict(feats)
-        self._drop = frozenset(OPTIONAL - set(feats))  # optional features this dataset lacks
+        self._drop = frozenset(RESUMABLE_WITHOUT - set(feats))  # optional features this dataset lacks
         self._broken = False  # a save failed half-way: lerobot's state is not the disk's
 
     # -------------------------------------------------------------- constructors
