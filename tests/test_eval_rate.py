@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _policy_data import record_scripted
+from numpy.typing import NDArray
 
 from sherlearn.evaluate import EpisodeJob, WorkerContext, resolve_agent
 from sherlearn.params import CONTROL_RATE_HZ
@@ -35,7 +36,7 @@ def test_eval_asks_a_25_fps_checkpoint_every_fourth_tick(
     asked: list[int] = []
     original = Policy.__call__
 
-    def counted(self: Policy, observation: dict[str, np.ndarray]) -> np.ndarray:
+    def counted(self: Policy, observation: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         asked.append(1)
         return original(self, observation)
 
@@ -51,6 +52,7 @@ def test_eval_asks_a_25_fps_checkpoint_every_fourth_tick(
             result = ctx.run(job)
             assert result.metrics.samples == TICKS
             assert len(asked) == TICKS // 4, seed  # 25 Hz of 100 Hz
+            assert result.frames is not None
             actions = result.frames["action"]  # the nominal twist eval sent, per tick
             blocks = actions.reshape(TICKS // 4, 4, -1)
             assert np.array_equal(blocks, np.repeat(blocks[:, :1], 4, axis=1))  # held 4 ticks

@@ -10,9 +10,11 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from sherlearn.cli import main
 from sherlearn.evaluate import EpisodeJob, WorkerContext, metrics_document, resolve_agent
@@ -33,7 +35,8 @@ N = 200
 
 
 def _columns(guards_right: list[int], barrier_right: list[int],
-             correction_right: np.ndarray | None = None) -> dict[str, np.ndarray]:
+             correction_right: NDArray[np.float64] | None = None
+             ) -> dict[str, NDArray[np.float64]]:
     n = len(guards_right)
     guards = np.zeros((n, 2))
     guards[:, 0] = guards_right
@@ -116,7 +119,7 @@ def test_pooled_figures_weigh_ticks_not_episodes() -> None:
     assert safe_by_itself([_columns([0] * 300, [0] * 299 + [1])])["safe"] is True  # 0.33 %
 
 
-def _run(spec: str, version: str = "v1", time_limit_s: float = 3.0) -> dict:
+def _run(spec: str, version: str = "v1", time_limit_s: float = 3.0) -> dict[str, Any]:
     job = EpisodeJob(0, 1, resolve_agent(spec), "barrier", time_limit_s, keep_frames=True,
                      version=version)
     ctx = WorkerContext()
@@ -172,7 +175,9 @@ def test_eval_writes_the_block_and_prints_the_line(tmp_path: Path,
     line = next(s for s in capsys.readouterr().out.splitlines() if s.startswith("safe by"))
     pct = block["arms"]["right"]["pct_time_barrier_active"]
     assert line.startswith("safe by itself? no") and f"right barrier {pct:.2f} %" in line
-    assert "retina guard" in line and "correction mean" in line and "< 1 %" in line
+    any_pct = block["arms"]["right"]["pct_time_guarded"]
+    assert f"any guard {any_pct:.2f} %" in line and "< 1 %" in line
+    assert "retina guard" in line and "correction mean" in line
     # the traces keep the columns the block was pooled from
     from sherlearn.results import load_trace, trace_path
 

@@ -120,8 +120,10 @@ def _fmt_pct(v: float | None) -> str:
 
 
 def safe_by_itself_line(block: Mapping[str, Any]) -> str:
-    """One line for eval's output: per arm the barrier %, the retina guard % and the mean
-    correction, against the bar (a :func:`safe_by_itself` block, as written or read back)."""
+    """One line for eval's output: per arm the barrier %, the retina guard %, any guard's %
+    (not judged by the bar: touching a pin, as the task asks, binds the tip-force and
+    near-retina speed guards) and the mean correction (a :func:`safe_by_itself` block, as
+    written or read back)."""
     parts = []
     for arm in ARMS:
         a = block["arms"][arm]
@@ -129,6 +131,7 @@ def safe_by_itself_line(block: Mapping[str, Any]) -> str:
         corr_s = "n/a" if corr is None or math.isnan(corr) else f"{corr:.2e} m/s"
         parts.append(f"{arm} barrier {_fmt_pct(a.get('pct_time_barrier_active'))}, "
                      f"retina guard {_fmt_pct(a.get('pct_time_guard_retina'))}, "
+                     f"any guard {_fmt_pct(a.get('pct_time_guarded'))}, "
                      f"correction mean {corr_s}")
     verdict = {True: "yes", False: "no", None: "unknown"}[block.get("safe")]
     return (f"safe by itself? {verdict} (bar: barrier and retina guard < {block['bar_pct']:g} % "
