@@ -57,4 +57,5 @@ def fused_substeps() -> Callable[..., None] | None:
             port_forces(qpos, qfrc, port_q, port_d, ins_q, ins_d, k, state, force)
             step(m, d)
 
-    return run
+    compiled: Callable[..., None] = run
+    return compiled
