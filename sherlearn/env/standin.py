@@ -11,6 +11,11 @@ real ``roscore``, the topics and units of :mod:`sherlearn.robot.ros.config`, the
          speed limits; stop when |F_s| > params.SCLERA_LIMIT_N and the command pushes further
       -> SimPair._drive(q_dot) (the servo) -> MuJoCo -> FBG model -> publish joints, FrameEE,
          sclera and tip force; and the trial's state on the task topic (sim truth, for eval)
+      -> every ``camera_every`` ticks (and right after a reset): the microscope camera's
+         scene captured after the readings went out, stamped with the wall clock then, and
+         rendered offscreen (MUJOCO_GL=egl) on a thread of its own (standin_camera.py: the loop
+         never waits for it; a frame due while one renders is dropped), published as
+         sensor_msgs/Image rgb8 on ``RosPairConfig.camera_topic``
     the plain command topics (Vector3): listened to only to log who sends unsigned commands
 
 Why ``SimPair._drive`` and not ``SimPair.apply``: ``apply`` takes a :class:`SafeCommand`, the
@@ -29,9 +34,11 @@ from typing import Any
 import numpy as np
 
 from sherlearn.env.factory import EnvConfig, make_backend
+from sherlearn.env.standin_camera import CameraThread
 from sherlearn.env.task import SimTask, VesselTrial
+from sherlearn.errors import ConfigError
 from sherlearn.kinematics import SherKinematics
-from sherlearn.params import ARMS, ROBOTS
+from sherlearn.params import ARMS, CONTROL_RATE_HZ, ROBOTS
 from sherlearn.robot.ros import msgs
 from sherlearn.robot.ros.auth import MAX_AGE_S, SIGNED_TYPE, load_key, verify_json
 from sherlearn.robot.ros.config import RosPairConfig
@@ -43,6 +50,15 @@ PUBLISHED = ("time_s", "order", "task", "target_rel_m", "is_pin", "progress", "s
              "returned", "left_eye", "pins_touched", "retina_contacts", "tracking_error_m",
              "true_sclera_force", "tip_force_norm")
 """The keys of :meth:`SimTask.report` on the task topic, after ``episode`` and ``seed``."""
+PUBLISHED_V1 = ("version", "target_in_view", "pins_out_of_view", "view_blocked_ticks",
+                "max_eye_rotation_rad")
+"""v1's further keys (:meth:`sherlearn.env.task_v1.SimTaskV1.report`)."""
+CAMERA_HZ = 25.0
+"""The stand-in's default camera rate: every 4th control tick at 100 Hz (a microscope camera's
+25-30 fps; the environment's vision step reads the newest frame)."""
+CAMERA_SIZE = (128, 128)
+"""(height, width) of the published frames by default; ``RosPair.render`` resizes to what the
+vision step asks."""
 
 
 def json_safe(value: Any) -> Any:
@@ -67,11 +83,16 @@ class StandIn:
             ``config.key_file``, made when missing).
         max_age_s: freshness window of a signed command.
         log: where the node's one-line notes go.
+        version: the simulated task, ``"v0"`` or ``"v1"`` (its plant and generated layouts).
+        camera_hz: microscope frames per second (a whole number of control ticks apart,
+            rounded; 0: no camera); published on ``config.camera_topic`` (empty: none).
+        camera_size: (height, width) of the frames [px].
     """
 
     def __init__(self, config: RosPairConfig | None = None, command_timeout_s: float = 0.1,
                  seed: int = 0, key: bytes | None = None, max_age_s: float = MAX_AGE_S,
-                 log: Any = None) -> None:
+                 log: Any = None, version: str = "v0", camera_hz: float = CAMERA_HZ,
+                 camera_size: tuple[int, int] = CAMERA_SIZE) -> None:
         self.config = cfg = config or RosPairConfig()
         self.command_timeout_s = command_timeout_s
         rospy = ensure_node("sherlearn_standin", cfg.master_uri, cfg.connect_timeout_s)
@@ -86,11 +107,13 @@ class StandIn:
         self.last: dict[str, Limited] = {}
         self._dropped: set[tuple[str, str]] = set()
         self._key, self._reset_stamp = key, -1
-        sim = make_backend(EnvConfig(robot="sim", control_dt_s=cfg.control_dt_s))
+        sim = make_backend(EnvConfig(robot="sim", control_dt_s=cfg.control_dt_s, version=version))
         if not isinstance(sim, SimPair):
             raise TypeError(f"robot='sim' gave a {type(sim).__name__}, not a SimPair")
-        self.sim = sim
-        self.sim_task = SimTask(self.sim)
+        self.sim, self.version = sim, version
+        self.sim_task = self._make_task(sim, version)
+        self.camera = self._camera_publisher(camera_hz, camera_size)
+        self._reset_wall_s, self._frame_due, self.ticks = 0.0, False, 0
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
         self._pending_reset: dict[str, Any] | None = None
         self.episode: int = 0
@@ -103,6 +126,28 @@ class StandIn:
         if cfg.reset_topic:
             rospy.Subscriber(cfg.reset_topic, string, self._on_reset, queue_size=5)
         self._reset(seed, 0)
+
+    @staticmethod
+    def _make_task(sim: SimPair, version: str) -> SimTask:
+        if version == "v1":
+            from sherlearn.env.task_v1 import SimTaskV1
+
+            return SimTaskV1(sim)
+        return SimTask(sim)
+
+    def _camera_publisher(self, hz: float, size: tuple[int, int]) -> CameraThread | None:
+        """The camera (None without one); ``camera_every`` ticks between frames."""
+        if not hz >= 0 or min(size) < 1:
+            raise ConfigError(f"stand-in camera at {hz} Hz, {size[0]}x{size[1]} px: the rate "
+                              "must be >= 0 (0: no camera) and the size at least 1x1")
+        self.camera_size = (int(size[0]), int(size[1]))
+        self.camera_every = max(1, round(CONTROL_RATE_HZ / hz)) if hz > 0 else 0
+        if not (hz > 0 and self.config.camera_topic):
+            return None
+        pub = self._rospy.Publisher(self.config.camera_topic,
+                                    msgs.msg_class("sensor_msgs/Image"), queue_size=1)
+        return CameraThread(self.sim.model, self.camera_size,
+                            lambda frame, stamp: pub.publish(msgs.make_image(frame, stamp)))
 
     def _connect_arm(self, arm: str) -> dict[str, Any]:
         """The arm's reading publishers; its signed command topic and plain ones subscribed."""
@@ -153,6 +198,7 @@ class StandIn:
         self.sim.reset(seed=seed)
         self.sim_task.reset(np.random.default_rng(seed))
         self.seed, self.episode = seed, episode
+        self._reset_wall_s, self._frame_due = time.time(), True  # the new trial's first frame
         for gate in self.gates.values():
             gate.clear()
 
@@ -175,6 +221,23 @@ class StandIn:
         self.sim._drive({arm: lim.qd for arm, lim in self.last.items()})  # the robot-side boundary: see the module docstring
         self.sim_task.update()
         self.publish()
+        self.ticks += 1
+        if self._frame_due or (self.camera_every and self.ticks % self.camera_every == 0):
+            self.publish_frame()
+
+    def publish_frame(self) -> bool:
+        """Hand the microscope camera this state (stamped now) for a frame; False when it is
+        still busy with the last one (a reset's frame is then offered again next tick)."""
+        if self.camera is None:
+            return False
+        sent = self.camera.offer(self.sim.data, self._rospy.Time.now())
+        self._frame_due = self._frame_due and not sent
+        return sent
+
+    def close(self) -> None:
+        """Stop the camera thread (the node itself ends with its process)."""
+        if self.camera is not None:
+            self.camera.close()
 
     @property
     def trial(self) -> VesselTrial:
@@ -196,8 +259,9 @@ class StandIn:
         """The trial's state (:meth:`SimTask.report`, JSON-safe): what VesselFollowingEnv puts
         in its observation and info."""
         report = self.sim_task.report()
-        return {"episode": self.episode, "seed": self.seed,
-                **{k: json_safe(report[k]) for k in PUBLISHED}}
+        keys = PUBLISHED + (PUBLISHED_V1 if self.version == "v1" else ())
+        return {"episode": self.episode, "seed": self.seed, "reset_wall_s": self._reset_wall_s,
+                **{k: json_safe(report[k]) for k in keys}}
 
     def spin(self, duration_s: float | None = None) -> int:
         """Run in real time on absolute deadlines until shutdown (or ``duration_s``).

@@ -10,6 +10,7 @@ One control tick, on absolute deadlines of ``control_dt_s`` (100 Hz)::
                         than stale_after_s? trip, zero : sign (HMAC, auth.py) -> TwistStamped
                         on <linear_cmd>/signed -> the robot side (stand-in or gate.py) verifies
     Watchdog thread (10 ms): stale readings / silent master -> zero velocity, latched fault
+    render("microscope", h, w): the newest camera frame (camera.py; not a watched reading)
 
 What is sent: the body twist of the joint velocities the safety layer applied, exactly
 ``PairReport[arm].applied_twist``: the JHU robots take tip velocities and run their own
@@ -53,6 +54,7 @@ from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import PairObservation
 from sherlearn.robot.readings import ArmReading
 from sherlearn.robot.ros import auth, msgs, stats
+from sherlearn.robot.ros import camera as camera_mod
 from sherlearn.robot.ros.config import ArmTopics, RosPairConfig
 from sherlearn.robot.ros.node import check_master, ensure_node, exit_on_sigterm, master_pid
 from sherlearn.robot.ros.watchdog import Watchdog
@@ -105,6 +107,9 @@ class RosPair:
                                                self._on_task, queue_size=1, tcp_nodelay=True))
         self._reset_pub = (rospy.Publisher(cfg.reset_topic, msgs.msg_class("std_msgs/String"),
                                            queue_size=1, latch=True) if cfg.reset_topic else None)
+        self.camera = (camera_mod.CameraFeed(rospy, cfg.camera_topic, cfg.camera_stale_after_s,
+                                             cfg.connect_timeout_s, on_lost=self._publish_zero)
+                       if cfg.camera_topic else None)
         self.watchdog.start()
         atexit.register(self.close)
         exit_on_sigterm()  # SystemExit unwinds the loop, so close() publishes zero
@@ -141,32 +146,25 @@ class RosPair:
         self._pubs[arm] = rospy.Publisher(topic, msgs.msg_class(auth.SIGNED_TYPE),
                                           queue_size=10, tcp_nodelay=True)
 
-    # rospy callbacks: store immutable tuples, stamped on this process's clock
-    def _on_pose(self, msg: Any, arm: str) -> None:
-        g = msgs.read_pose(msg, self.config.topics[arm])
+    # rospy callbacks: store immutable tuples, stamped on this process's clock after parsing
+    def _store(self, arm: str, channel: str, *values: Any) -> None:
         t = self._now()
-        self._latest[arm]["pose"] = (t, g)
-        self.watchdog.feed(f"{arm}/pose", t)
+        self._latest[arm][channel] = (t, *values)
+        self.watchdog.feed(f"{arm}/{channel}", t)
+
+    def _on_pose(self, msg: Any, arm: str) -> None:
+        self._store(arm, "pose", msgs.read_pose(msg, self.config.topics[arm]))
 
     def _on_joints(self, msg: Any, arm: str) -> None:
-        q, qd = msgs.read_joints(msg, self.config.topics[arm])
-        t = self._now()
-        self._latest[arm]["joints"] = (t, q, qd)
-        self.watchdog.feed(f"{arm}/joints", t)
+        self._store(arm, "joints", *msgs.read_joints(msg, self.config.topics[arm]))
 
     def _on_sclera(self, msg: Any, arm: str) -> None:
         topics = self.config.topics[arm]
-        f, depth = msgs.split_sclera(msgs.read_force(msg, topics), topics)
-        t = self._now()
-        self._latest[arm]["sclera_force"] = (t, f, depth)
-        self.watchdog.feed(f"{arm}/sclera_force", t)
+        self._store(arm, "sclera_force", *msgs.split_sclera(msgs.read_force(msg, topics), topics))
 
     def _on_tip(self, msg: Any, arm: str) -> None:
         topics = self.config.topics[arm]
-        f = msgs.split_tip(msgs.read_force(msg, topics), topics)
-        t = self._now()
-        self._latest[arm]["tip_force"] = (t, f)
-        self.watchdog.feed(f"{arm}/tip_force", t)
+        self._store(arm, "tip_force", msgs.split_tip(msgs.read_force(msg, topics), topics))
 
     def _on_task(self, msg: Any) -> None:
         try:
@@ -240,6 +238,7 @@ class RosPair:
             self.reconnect()
         if self._reset_pub is not None and self.config.task_topic:
             episode = int(time.time_ns() // 1000) if episode is None else episode
+            sent_s = time.time()
             self._reset_pub.publish(msgs.msg_class("std_msgs/String")(auth.sign_json(
                 self._key, self.config.reset_topic, {"episode": episode, "seed": seed})))
             deadline = self._now() + self.config.connect_timeout_s
@@ -250,6 +249,8 @@ class RosPair:
                         f" within {self.config.connect_timeout_s:.1f} s")
                 time.sleep(0.002)
             self.wait_ready(self.config.connect_timeout_s, since_s=self._task_time)
+            if self.camera is not None:  # frames of the new trial only (the stand-in's clock)
+                self.camera.since(float((self._task or {}).get("reset_wall_s", sent_s)))
         self._next_s = None
 
     @property
@@ -352,6 +353,10 @@ class RosPair:
             wd.commanded(now, any(np.any(t != 0) for t in twists.values()))
             return now
 
+    def render(self, camera: str, height: int, width: int) -> NDArray[np.uint8]:
+        """The microscope's newest frame, (height, width, 3) uint8 (:func:`.camera.frame_of`)."""
+        return camera_mod.frame_of(self.camera, camera, height, width)
+
     def stop(self) -> None:
         """Publish zero velocity now (errors, pauses)."""
         self._publish_zero()
@@ -366,8 +371,8 @@ class RosPair:
             self._publish_zero()
             time.sleep(0.01)
         self.watchdog.stop()
-        for s in self._subs:
-            s.unregister()
+        for s in [*self._subs, *([self.camera] if self.camera else [])]:
+            s.unregister()  # the camera prints its figures
         for p in [*self._pubs.values(), self._reset_pub]:
             if p is not None:
                 p.unregister()

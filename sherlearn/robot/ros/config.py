@@ -141,6 +141,14 @@ class RosPairConfig:
         node_name: the ROS node name (made anonymous).
         key_file: the command key shared with the robot side (:mod:`sherlearn.robot.ros.auth`);
             ``""``: ``$SHERLEARN_ROS_KEY``, ``$SHERLEARN_ROS_KEY_FILE`` or the default file.
+        camera_topic: the microscope camera, ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8 or
+            mono8), what ``RosPair.render`` returns (:mod:`sherlearn.robot.ros.camera`); ``""``:
+            no camera. The stand-in publishes it.
+        camera_stale_after_s: ``render`` raises RobotConnectionError when the newest frame is
+            older than this (the camera stopped; a policy must not act on a frozen view).
+        camera_calibration: a JSON file of the microscope camera's model and its registration
+            to the right arm's base frame (``sherlearn.perception``'s camera ``to_json``);
+            ``""``: ``$SHERLEARN_ROS_CAMERA_CALIBRATION``, else the bundled scene's own values.
     """
 
     master_uri: str = ""
@@ -154,19 +162,26 @@ class RosPairConfig:
     reset_topic: str = "/sherlearn/reset"
     node_name: str = "sherlearn"
     key_file: str = ""
+    camera_topic: str = "/microscope/image_raw"
+    camera_stale_after_s: float = 0.5
+    camera_calibration: str = field(
+        default_factory=lambda: os.environ.get("SHERLEARN_ROS_CAMERA_CALIBRATION", ""))
 
     def __post_init__(self) -> None:
         if not self.master_uri:
             uri = os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311")
             object.__setattr__(self, "master_uri", uri)
         for name in ("control_dt_s", "stale_after_s", "master_timeout_s", "connect_timeout_s",
-                     "command_timeout_s"):
+                     "command_timeout_s", "camera_stale_after_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"RosPairConfig.{name} must be > 0")
         if self.stale_after_s < 2 * self.control_dt_s:
             raise ConfigError("RosPairConfig.stale_after_s must be at least two control periods")
         if set(self.topics) != {"right", "left"}:
             raise ConfigError("RosPairConfig.topics needs exactly the arms 'right' and 'left'")
+        if self.camera_calibration and not os.path.isfile(self.camera_calibration):
+            raise ConfigError(f"camera calibration {self.camera_calibration!r} is not a file; "
+                              "give the JSON the camera model's to_json wrote, or leave it out")
         if not self.master_uri.startswith("http://"):
             raise ConfigError(f"RosPairConfig.master_uri {self.master_uri!r} must look like "
                               "http://HOST:PORT")

@@ -193,3 +193,55 @@ def make_joints(q: Array, qd: Array, topics: ArmTopics) -> Any:
     msg.position = [float(v) for v in q]
     msg.velocity = [float(v) for v in qd]
     return msg
+
+
+# ------------------------------------------------------------------ images (sensor_msgs/Image)
+IMAGE_ENCODINGS = {"rgb8": (3, (0, 1, 2)), "bgr8": (3, (2, 1, 0)), "rgba8": (4, (0, 1, 2)),
+                   "bgra8": (4, (2, 1, 0)), "mono8": (1, (0, 0, 0))}
+"""Encodings :func:`read_image` takes: channels per pixel and the source channels of R, G, B."""
+
+
+def read_image(msg: Any) -> NDArray[np.uint8]:
+    """sensor_msgs/Image -> (H, W, 3) uint8 RGB (a copy; row padding in ``step`` dropped).
+
+    Raises:
+        ValueError: an encoding outside :data:`IMAGE_ENCODINGS`, or data shorter than
+            ``height * step`` (one line each, naming what the camera driver should publish).
+    """
+    enc = str(msg.encoding).lower()
+    if enc not in IMAGE_ENCODINGS:
+        raise ValueError(f"image encoding {msg.encoding!r}; sherlearn reads "
+                         f"{', '.join(IMAGE_ENCODINGS)}: set the camera driver's encoding")
+    ch, rgb = IMAGE_ENCODINGS[enc]
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    if step < w * ch or raw.size < h * step:
+        raise ValueError(f"a {w}x{h} {enc} image needs {h} rows of at least {w * ch} bytes; "
+                         f"got step {step} and {raw.size} bytes")
+    rows = raw[: h * step].reshape(h, step)[:, : w * ch].reshape(h, w, ch)
+    return np.ascontiguousarray(rows[:, :, list(rgb)])
+
+
+def make_image(frame: NDArray[np.uint8], stamp: Any = None, frame_id: str = "microscope") -> Any:
+    """(H, W, 3) uint8 RGB -> sensor_msgs/Image, rgb8 (``stamp``: a rospy Time, or none)."""
+    img = np.ascontiguousarray(frame, dtype=np.uint8)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"make_image takes (H, W, 3) uint8 frames, got shape {img.shape}")
+    msg = msg_class("sensor_msgs/Image")()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(img.shape[0]), int(img.shape[1])
+    msg.encoding, msg.is_bigendian, msg.step = "rgb8", 0, 3 * int(img.shape[1])
+    msg.data = img.tobytes()
+    return msg
+
+
+def resize_nearest(frame: NDArray[np.uint8], height: int, width: int) -> NDArray[np.uint8]:
+    """Nearest-neighbour resize of an (H, W, C) image (the pixel whose centre is nearest)."""
+    h, w = frame.shape[:2]
+    if (h, w) == (height, width):
+        return frame
+    rows = np.minimum(((np.arange(height) + 0.5) * h / height).astype(int), h - 1)
+    cols = np.minimum(((np.arange(width) + 0.5) * w / width).astype(int), w - 1)
+    return np.ascontiguousarray(frame[rows[:, None], cols[None, :]])
