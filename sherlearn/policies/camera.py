@@ -78,7 +78,7 @@ class CameraInput:
         return img
 
     def __call__(self, observation: Mapping[str, NDArray[np.floating]]) -> NDArray[np.float32]:
-        obs = dict(observation)
+        obs: dict[str, NDArray[Any]] = dict(observation)
         for key in self.cameras:
             if key not in obs:
                 obs[key] = self.frame(key)

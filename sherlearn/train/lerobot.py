@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError
 from sherlearn.policies.lerobot_policies import (
@@ -97,7 +98,7 @@ class LerobotLearner:
         out.update(self.camera_batch(idx))
         return out
 
-    def camera_batch(self, idx: np.ndarray) -> dict[str, torch.Tensor]:
+    def camera_batch(self, idx: NDArray[np.int64]) -> dict[str, torch.Tensor]:
         """The camera frames of rows ``idx`` (with the observation window, if the policy has
         one), float in [0, 1]: (B, C, H, W) or (B, T, C, H, W); empty without ``--images``."""
         if self.frames is None:
@@ -106,19 +107,18 @@ class LerobotLearner:
         out = {}
         for key, arr in self.frames.arrays.items():
             val = arr[idx] if offsets is None else \
-                window(arr, idx, np.asarray(offsets), c.ep_start, c.ep_end)[0]
+                window(cast(Any, arr), idx, np.asarray(offsets), c.ep_start, c.ep_end)[0]
             out[key] = torch.from_numpy(val).float().div_(255.0)
         return out
 
+    def _camera_shapes(self) -> dict[str, tuple[int, int, int]]:
+        """The camera inputs' (C, H, W), lerobot's VISUAL shapes; empty without ``--images``."""
+        return {} if self.frames is None else {k: self.frames.shape(k) for k in self.frames.arrays}
+
     def _camera_specs(self) -> dict[str, FeatureSpec]:
         """The camera inputs as the policy reads them at run time: (H, W, 3) uint8 frames."""
-        if self.frames is None:
-            return {}
-        out = {}
-        for k in self.frames.arrays:
-            ch, h, w = self.frames.shape(k)
-            out[k] = FeatureSpec(k, (h, w, ch), ("height", "width", "channels"))
-        return out
+        return {k: FeatureSpec(k, (h, w, ch), ("height", "width", "channels"))
+                for k, (ch, h, w) in self._camera_shapes().items()}
 
     def checkpoint_config(self) -> dict[str, Any]:
         specs = self.columns.specs
@@ -132,8 +132,7 @@ class LerobotLearner:
                       "lerobot_type": self._cfg.type,
                       "shapes": {STATE: list(specs[STATE].shape), ENV_STATE: list(specs[FORCE].shape),
                                  ACTION_KEY: list(specs[ACTION_KEY].shape),
-                                 **{k: list(self.frames.shape(k)) for k in
-                                    (self.frames.arrays if self.frames else ())}}},
+                                 **{k: list(v) for k, v in self._camera_shapes().items()}}},
             "dataset": {"root": self.columns.root, "frames": self.columns.num_frames,
                         "episodes": self.columns.num_episodes, "fps": self.columns.fps},
         }
