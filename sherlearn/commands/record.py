@@ -28,8 +28,6 @@ DEFAULT_AGENT = "expert"
 """Who drives by default: the human-like expert (sherlearn.teleop.expert), issue 16."""
 VIDEO_FPS = 25
 """The dataset's (and so the microscope video's) fps with ``--video`` unless ``--fps``."""
-VIDEO_SIZE = (96, 96)
-"""The microscope image's default (height, width) [px]: CPU-sized for image policies."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -93,9 +91,9 @@ def _session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--video", action="store_true",
                    help="also record observation.images.microscope, a lerobot video feature "
                    f"at the dataset's fps (default {VIDEO_FPS}) (MUJOCO_GL=egl)")
-    p.add_argument("--video-size", type=positive_int, nargs=2, default=list(VIDEO_SIZE),
-                   metavar=("H", "W"), help="microscope image size in pixels (default "
-                   f"{VIDEO_SIZE[0]} {VIDEO_SIZE[1]})")
+    p.add_argument("--video-size", type=positive_int, nargs=2, default=None,
+                   metavar=("H", "W"), help="microscope image size in pixels (default: the "
+                   "vision step's frames, 128 128 on v1, stored as they are; 96 96 on v0)")
     p.add_argument("--log", type=Path, default=None,
                    help="MCAP log file (default <root>.logs/session-<UTC>.mcap)")
     p.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
@@ -170,6 +168,10 @@ def _robot_env(args: argparse.Namespace) -> Any:
                     master_uri=args.master_uri)
 
 
+def _pair(size: list[int] | None) -> tuple[int, int] | None:
+    return None if size is None else (int(size[0]), int(size[1]))
+
+
 def run(args: argparse.Namespace) -> int:
     from sherlearn.agents import make_agent
     from sherlearn.params import CONTROL_DT_S
@@ -186,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
         version=resolve_version(args), seed=args.seed, safety=args.safety, mode=who.mode,
         posture=who.posture,
         operator=who.label, resume=args.resume, episode_time_s=args.episode_time_s,
-        reset_time_s=args.reset_time_s, video=args.video, video_size=tuple(args.video_size),
+        reset_time_s=args.reset_time_s, video=args.video, video_size=_pair(args.video_size),
         log=not args.no_log, log_path=args.log, keyboard=False if args.no_keyboard else None,
         progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
     )

@@ -36,7 +36,10 @@ class RecordConfig:
             (60 s on v0, 120 s on v1).
         reset_time_s: pause between episodes [s] (right arrow skips it).
         video: record ``observation.images.microscope`` (offscreen, MUJOCO_GL=egl), one image
-            per dataset frame, ``video_size`` (height, width) [px], at ``fps``.
+            per dataset frame, at ``fps``: a lerobot video feature of ``video_size`` (height,
+            width) [px]; None: the vision step's frame size where the environment has one
+            (128x128 on v1: its frames are stored, nothing is rendered twice), else 96x96
+            (:mod:`sherlearn.record.microscope`).
 
     ``observation.vision`` is recorded when the environment's observation has it (its vision
     step: v1 by default); a resumed dataset without it goes on without it.
@@ -59,7 +62,7 @@ class RecordConfig:
     episode_time_s: float | None = None
     reset_time_s: float = 0.0
     video: bool = False
-    video_size: tuple[int, int] = (96, 96)
+    video_size: tuple[int, int] | None = None
     log: bool = True
     log_path: Path | None = None
     keyboard: bool | None = None

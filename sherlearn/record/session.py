@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.errors import ConfigError
 from sherlearn.features import VISION_FEATURE
 from sherlearn.record.config import RecordConfig, RecordResult
 from sherlearn.record.controls import Controls, reset_phase
@@ -39,6 +38,7 @@ from sherlearn.record.dataset import (
     EpisodeWriter,
     dataset_features,
 )
+from sherlearn.record.microscope import FALLBACK_SIZE, Microscope, default_size
 from sherlearn.robot.runner import EpisodeHooks, run_episode
 
 __all__ = ["Controls", "RecordConfig", "RecordResult", "record_session"]
@@ -57,9 +57,9 @@ def _make_env(cfg: RecordConfig) -> Any:
     from sherlearn.env.factory import EnvConfig, make_env
 
     video: dict[str, Any] = {}
-    if cfg.video:
-        video = {"render_mode": "rgb_array", "height": cfg.video_size[0],
-                 "width": cfg.video_size[1]}
+    if cfg.video:  # env.render() is the images' source only without a vision step
+        h, w = cfg.video_size or FALLBACK_SIZE
+        video = {"render_mode": "rgb_array", "height": h, "width": w}
     return make_env(EnvConfig(safety=cfg.safety, time_limit_s=cfg.episode_time_s,
                               version=cfg.version, **video))
 
@@ -68,15 +68,6 @@ def has_vision(env: Any) -> bool:
     """The environment's observation has ``observation.vision`` (its vision step is on)."""
     spaces = getattr(getattr(env, "observation_space", None), "spaces", None)
     return isinstance(spaces, Mapping) and VISION_FEATURE.key in spaces
-
-
-def _render(env: Any) -> NDArray[np.uint8]:
-    try:
-        img = env.render()
-    except Exception as err:  # noqa: BLE001 - GL context errors vary by platform
-        raise ConfigError(f"--video: offscreen rendering failed ({err}); set MUJOCO_GL=egl "
-                          "before anything imports mujoco") from None
-    return np.ascontiguousarray(img)
 
 
 def record_session(cfg: RecordConfig, agent: Agent, env: Any = None,
@@ -109,7 +100,9 @@ class _Session:
         self.dt = float(env.control_dt_s)
         self.stride = cfg.stride(1.0 / self.dt)
         self.vision = has_vision(env)
-        self.writer = _open_writer(cfg, self.vision)
+        self.video_size = cfg.video_size or default_size(env)
+        self.camera = Microscope(env, self.video_size) if cfg.video else None
+        self.writer = _open_writer(cfg, self.vision, self.video_size)
         self.result = RecordResult(recovered=list(self.writer.recovered))
         for line in self.writer.recovered:
             print(f"recovered an interrupted save: {line}", file=out)
@@ -194,20 +187,25 @@ class _Session:
         if self.log:
             self.log.close()
         self.controls.close()
+        if self.camera is not None:
+            self.camera.close()
 
     def finish(self) -> RecordResult:
         self.writer.finalize()
         if self.log:
             self.log.close()
         self.controls.close()
+        if self.camera is not None:
+            self.camera.close()
         self.result.total_episodes = self.writer.num_episodes
         return self.result
 
 
-def _open_writer(cfg: RecordConfig, vision: bool) -> EpisodeWriter:
+def _open_writer(cfg: RecordConfig, vision: bool, video_size: tuple[int, int]
+                 ) -> EpisodeWriter:
     """A new dataset at ``cfg.root``, or the one there with ``cfg.resume``; ``vision``: with
     ``observation.vision`` (a resumed dataset without it goes on without it)."""
-    feats = dataset_features(cfg.video, cfg.video_size, vision=vision)
+    feats = dataset_features(cfg.video, video_size, vision=vision)
     if cfg.resume:
         return EpisodeWriter.resume(cfg.root, cfg.repo_id, cfg.fps, cfg.robot_type, feats,
                                     checkpoint_every=cfg.checkpoint_every)
@@ -257,7 +255,7 @@ class _Take:
             s.log.start_attempt(self.task, self.cond)
             self.cond["log"] = {"file": s.result.log_path.name, "attempt": s.log.attempt}
         s.in_episode = True
-        self.image = _render(s.env) if cfg.video else None
+        self.image = s.camera.image() if s.camera is not None else None
         self.bar = _progress_bar(cfg, s.env, s.dt, len(s.result.saved), self.index, self.seed)
         self.clock = float(info.get("time_s", 0.0))  # the robot's clock at the observation [s]
 
@@ -272,8 +270,8 @@ class _Take:
             if self.image is not None:
                 frame[MICROSCOPE_KEY] = self.image
             s.writer.add_frame(frame, self.task)
-        if s.cfg.video and (tick + 1) % s.stride == 0:
-            self.image = _render(s.env)
+        if s.camera is not None and (tick + 1) % s.stride == 0:
+            self.image = s.camera.image()  # of the next tick's observation
         self._show_force(frame["observation.sclera_force"], tick)
         s.controls.poll(s.attempt, tick)
         self.tick += 1
