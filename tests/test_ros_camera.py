@@ -129,6 +129,8 @@ def _feed(stale_s: float = 5.0, wait_s: float = 0.05) -> tuple[CameraFeed, Any, 
     rospy, lost = FakeRospy(), []
     feed = CameraFeed(rospy, "/microscope/image_raw", stale_s, wait_s,
                       on_lost=lambda: lost.append(1))
+    assert not rospy.callbacks  # subscribed on the first frame() only
+    feed.subscribe()
     return feed, rospy.callbacks[0], lost
 
 
@@ -243,7 +245,8 @@ LIVE = textwrap.dedent("""
     while "standin" not in box:
         time.sleep(0.05)
     pair = RosPair(cfg)
-    res = {}
+    time.sleep(0.3)
+    res = {"rendered_unasked": box["standin"].camera.frames}  # nobody subscribed yet
     try:
         first = pair.render("microscope", 96, 128)
         time.sleep(1.5)  # frames flow
@@ -306,6 +309,7 @@ def test_a_frame_through_the_topic_equals_the_standins_render(tmp_path: Path) ->
     res = json.loads(out.read_text())
     s = res["stats"]
     print(f"\ncamera through ROS (stand-in in the same process): {s}")
+    assert res["rendered_unasked"] == 0  # the stand-in renders for subscribers only
     assert res["equal"], f"the frame differs from the stand-in's render by {res['max_diff']}"
     assert res["resized_equal"]  # 96x128 -> 48x64 nearest: the odd rows and columns
     assert s["frames"] >= 5 and 5.0 < s["rate_hz"] < 30.0  # 25 Hz asked; a loaded machine drops

@@ -11,8 +11,8 @@ real ``roscore``, the topics and units of :mod:`sherlearn.robot.ros.config`, the
          speed limits; stop when |F_s| > params.SCLERA_LIMIT_N and the command pushes further
       -> SimPair._drive(q_dot) (the servo) -> MuJoCo -> FBG model -> publish joints, FrameEE,
          sclera and tip force; and the trial's state on the task topic (sim truth, for eval)
-      -> every ``camera_every`` ticks (and right after a reset): the microscope camera's
-         scene captured after the readings went out, stamped with the wall clock then, and
+      -> every ``camera_every`` ticks (and right after a reset), while the camera topic has a
+         subscriber: the microscope camera's scene captured after the readings went out, stamped with the wall clock then, and
          rendered offscreen (MUJOCO_GL=egl) on a thread of its own (standin_camera.py: the loop
          never waits for it; a frame due while one renders is dropped), published as
          sensor_msgs/Image rgb8 on ``RosPairConfig.camera_topic``
@@ -112,7 +112,8 @@ class StandIn:
             raise TypeError(f"robot='sim' gave a {type(sim).__name__}, not a SimPair")
         self.sim, self.version = sim, version
         self.sim_task = self._make_task(sim, version)
-        self.camera = self._camera_publisher(camera_hz, camera_size)
+        self._camera_pub: Any = None
+        self.camera = self._make_camera(camera_hz, camera_size)
         self._reset_wall_s, self._frame_due, self.ticks = 0.0, False, 0
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
         self._pending_reset: dict[str, Any] | None = None
@@ -135,7 +136,7 @@ class StandIn:
             return SimTaskV1(sim)
         return SimTask(sim)
 
-    def _camera_publisher(self, hz: float, size: tuple[int, int]) -> CameraThread | None:
+    def _make_camera(self, hz: float, size: tuple[int, int]) -> CameraThread | None:
         """The camera (None without one); ``camera_every`` ticks between frames."""
         if not hz >= 0 or min(size) < 1:
             raise ConfigError(f"stand-in camera at {hz} Hz, {size[0]}x{size[1]} px: the rate "
@@ -146,6 +147,7 @@ class StandIn:
             return None
         pub = self._rospy.Publisher(self.config.camera_topic,
                                     msgs.msg_class("sensor_msgs/Image"), queue_size=1)
+        self._camera_pub = pub
         return CameraThread(self.sim.model, self.camera_size,
                             lambda frame, stamp: pub.publish(msgs.make_image(frame, stamp)))
 
@@ -226,9 +228,10 @@ class StandIn:
             self.publish_frame()
 
     def publish_frame(self) -> bool:
-        """Hand the microscope camera this state (stamped now) for a frame; False when it is
-        still busy with the last one (a reset's frame is then offered again next tick)."""
-        if self.camera is None:
+        """Hand the microscope camera this state (stamped now) for a frame; False when nobody
+        subscribes (nothing rendered) or it is still busy with the last one (a reset's frame is
+        then offered again next tick)."""
+        if self.camera is None or not self._camera_pub.get_num_connections():
             return False
         sent = self.camera.offer(self.sim.data, self._rospy.Time.now())
         self._frame_due = self._frame_due and not sent

@@ -52,7 +52,9 @@ class CameraThread:
 
     def offer(self, data: Any, stamp: Any) -> bool:
         """Capture ``data``'s scene now for the next frame; False (dropped) while busy."""
-        if not self._idle.is_set() or self._stop:
+        if self._stop:
+            return False
+        if not self._idle.is_set():
             self.dropped += 1
             return False
         self._idle.clear()

@@ -80,6 +80,7 @@ class RosPair:
             cfg = replace(cfg, **overrides)
         self.config = cfg
         self.control_dt_s = cfg.control_dt_s
+        self.camera_model = camera_mod.load_calibration(cfg.camera_calibration)  # None: scene's
         self.kin = {arm: SherKinematics.from_params(ROBOTS[arm]) for arm in ARMS}
         self._t0 = time.monotonic()
         self._latest: dict[str, dict[str, tuple[Any, ...]]] = {a: {} for a in ARMS}

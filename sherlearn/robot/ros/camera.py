@@ -5,6 +5,10 @@
     to (H, W, 3) uint8 RGB, stamp on arrival on this process's clock) --> frame(h, w): the
     newest frame, resized (nearest) to the asked size
 
+The topic is subscribed on the first ``frame`` call (then kept until ``RosPair.close``): a
+session without vision or video never receives an image, and the stand-in, which renders
+only while someone subscribes, spends no CPU on a camera nobody reads.
+
 Which frame: the newest one that arrived (queue of one: never an old frame from a backlog),
 and, after ``RosPair.reset_episode``, one rendered after the robot side applied the reset
 (:meth:`CameraFeed.since`, by the frame's header stamp), so a new trial never starts on the
@@ -17,6 +21,10 @@ zero velocity first): a policy never acts on a frozen view. No frame at all with
 ``wait_s`` of the first call: the same error, saying that the stand-in or the microscope's
 camera driver must publish the topic. The camera feeds no watchdog channel: the robots' own
 readings keep the safety bounds; a pair with vision off never needs a frame.
+
+Registration: :func:`load_calibration` reads ``RosPairConfig.camera_calibration`` (the camera
+model's JSON, :class:`sherlearn.perception.camera.PinholeCamera`); ``RosPair.camera_model`` is
+what the environment's vision step uses in place of the bundled scene's microscope.
 
 Figures (:meth:`CameraFeed.stats`): frames received, their rate, and the latency from the
 frame's header stamp (the publisher's wall clock at render) to its arrival here (the same
@@ -37,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import ConfigError, RobotConnectionError
+from sherlearn.perception.camera import PinholeCamera
 from sherlearn.robot.ros import msgs
 
 HISTORY = 20_000
@@ -65,9 +74,15 @@ class CameraFeed:
         self._error = ""
         self.arrivals: deque[float] = deque(maxlen=HISTORY)
         self.latency: deque[float] = deque(maxlen=HISTORY)
-        # a large buffer: rospy's default 64 KiB with queue_size 1 delays big images
-        self._sub = rospy.Subscriber(topic, msgs.msg_class("sensor_msgs/Image"), self._on_image,
-                                     queue_size=1, buff_size=1 << 24, tcp_nodelay=True)
+        self._rospy, self._sub = rospy, None
+
+    def subscribe(self) -> None:
+        """Listen to the topic (done by the first :meth:`frame`: a pair whose environment never
+        asks for a frame never subscribes, and the stand-in renders only for subscribers)."""
+        if self._sub is None:  # a large buffer: rospy's 64 KiB with a queue of 1 delays images
+            self._sub = self._rospy.Subscriber(
+                self.topic, msgs.msg_class("sensor_msgs/Image"), self._on_image, queue_size=1,
+                buff_size=1 << 24, tcp_nodelay=True)
 
     def _on_image(self, msg: Any) -> None:
         arrival, wall = time.monotonic(), time.time()
@@ -103,6 +118,7 @@ class CameraFeed:
         """
         if height < 1 or width < 1:
             raise ConfigError(f"render size {height}x{width}: both must be >= 1 pixel")
+        self.subscribe()
         deadline = time.monotonic() + self.wait_s
         got = self._usable()
         while got is None and time.monotonic() < deadline and not self._error:
@@ -126,7 +142,9 @@ class CameraFeed:
 
     def unregister(self) -> None:
         """Stop listening; print the figures (stderr) when frames came."""
-        self._sub.unregister()
+        if self._sub is not None:
+            self._sub.unregister()
+            self._sub = None
         if self.arrivals:
             print(f"sherlearn ros camera: {summary(self.stats())}", file=sys.stderr)
 
@@ -162,3 +180,10 @@ def frame_of(feed: CameraFeed | None, camera: str, height: int, width: int) -> N
         raise ConfigError(f"the ROS pair has no camera {camera!r}: it has the microscope on "
                           "RosPairConfig.camera_topic (set it; empty means none)")
     return feed.frame(height, width)
+
+
+def load_calibration(path: str) -> PinholeCamera | None:
+    """The real microscope's camera model and registration to the right base {S}
+    (``RosPairConfig.camera_calibration``, a :meth:`PinholeCamera.to_json` file), or None:
+    the environment's vision step then takes the bundled scene's own values."""
+    return PinholeCamera.from_json(path) if path else None
