@@ -48,7 +48,7 @@ PACKAGE = ROOT / "sherlearn"
 # "sherlearn" alone is the package's __init__ only
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("sherlearn", "sherlearn.errors", "sherlearn.params", "sherlearn.features",
-              "sherlearn.kinematics", "sherlearn.stats")),
+              "sherlearn.kinematics", "sherlearn.stats", "sherlearn.perception")),
     ("safety", ("sherlearn.safety",)),
     ("robot", ("sherlearn.robot",)),
     ("env", ("sherlearn.env",)),

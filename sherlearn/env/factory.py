@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from sherlearn.env.vessel_env import VesselFollowingEnv
+from sherlearn.env.vision import VisionConfig, VisionStep
 from sherlearn.errors import ConfigError
 from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S, AllParams, SimParams
 from sherlearn.robot import RobotBackend
@@ -52,6 +53,9 @@ class EnvConfig:
         params: the simulated plant (eye, ports, sensors); the safety layer never reads it.
         master_uri: ROS master for ``robot="ros"`` (default ``$ROS_MASTER_URI``).
         ros: other RosPairConfig fields for ``robot="ros"``.
+        vision: the vision step (``observation.vision`` from the microscope's colour detector
+            and task tracker, :mod:`sherlearn.env.vision`): None (default) on for v1, off for
+            v0; ``vision_config`` its rate and frame size (25 Hz, 128x128 by default).
     """
 
     robot: str = "sim"
@@ -67,6 +71,8 @@ class EnvConfig:
     master_uri: str | None = None
     ros: dict[str, Any] | None = None
     version: str = "v0"
+    vision: bool | None = None
+    vision_config: VisionConfig | None = None
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
@@ -87,6 +93,11 @@ class EnvConfig:
             return V1_TIME_LIMIT_S
         return V0_TIME_LIMIT_S
 
+    @property
+    def vision_on(self) -> bool:
+        """Whether the vision step runs: ``vision``, or the version's default (v1 on)."""
+        return self.version == "v1" if self.vision is None else bool(self.vision)
+
     def plant(self) -> AllParams:
         """The simulated plant: ``params``, else v0's ``AllParams()`` or v1's surgical one."""
         if self.params is not None:
@@ -100,7 +111,14 @@ def make_backend(config: EnvConfig) -> RobotBackend:
         from sherlearn.robot.sim.pair import SimPair
 
         rates = SimParams(config.physics_dt_s, config.control_dt_s, config.episode_s)
-        return SimPair(replace(config.plant(), sim=rates))
+        pair = SimPair(replace(config.plant(), sim=rates))
+        if config.version == "v1":
+            from sherlearn.env.layout import LayoutConfig
+            from sherlearn.env.vision import configure_v1_microscope
+
+            configure_v1_microscope(pair.model, pair.params.eye,
+                                    LayoutConfig().view_half_angle_rad)
+        return pair
     from sherlearn.robot.ros.backend import RosPair
 
     kw = {k: v for k, v in (config.ros or {}).items() if v is not None}
@@ -133,9 +151,32 @@ def make_env(config: EnvConfig | None = None, **fields_: Any) -> VesselFollowing
         from sherlearn.env.task import PublishedTask
 
         task = PublishedTask(backend)
+    vision = make_vision(config, backend) if config.vision_on else None
     return VesselFollowingEnv(backend, task, config.safety, config.episode_s,
                               config.render_mode, config.width, config.height,
-                              config.safety_config)
+                              config.safety_config, vision)
+
+
+def make_vision(config: EnvConfig, backend: RobotBackend) -> VisionStep:
+    """The vision step on ``backend``: the simulated pair's own microscope, or the backend's
+    ``camera_model`` (a real pair's calibration), else the bundled scene's v1 microscope."""
+    import mujoco
+
+    from sherlearn.env.layout import LayoutConfig
+    from sherlearn.env.vision import mujoco_camera, scene_camera
+
+    vc = config.vision_config or VisionConfig()
+    eye = config.plant().eye
+    model = getattr(backend, "model", None)
+    if config.robot == "sim" and model is not None:
+        data = mujoco.MjData(model)  # the camera and the bases are fixed: a fresh forward pass
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        camera, eye_s = mujoco_camera(model, data, vc.width, vc.height)
+    else:
+        camera, eye_s = scene_camera(vc.width, vc.height, eye, LayoutConfig().view_half_angle_rad)
+        camera = getattr(backend, "camera_model", None) or camera
+    return VisionStep(backend, camera, eye_s, vc, eye)
 
 
 def gym_entry(**kwargs: Any) -> VesselFollowingEnv:

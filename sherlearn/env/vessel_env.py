@@ -11,7 +11,9 @@ layer. Every action goes through :class:`sherlearn.safety.SafetyLayer` inside :m
 step stops the robot (``backend.stop()``) before it propagates.
 
 Observation: a dict of float32 vectors, the ``observation.*`` keys of
-:mod:`sherlearn.features` (``observation.state``, ``observation.sclera_force``, ...).
+:mod:`sherlearn.features` (``observation.state``, ``observation.sclera_force``, ...), and
+``observation.vision`` (:data:`~sherlearn.features.VISION_FEATURE`) where the environment runs
+its vision step (:mod:`sherlearn.env.vision`; v1 by default).
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ from numpy.typing import NDArray
 
 from sherlearn.env.observation import observation_dict
 from sherlearn.env.task import TaskSource
+from sherlearn.env.vision import VisionStep
 from sherlearn.errors import ConfigError, InvalidActionError
-from sherlearn.features import OBSERVATION_FEATURES
+from sherlearn.features import OBSERVATION_FEATURES, VISION_FEATURE
 from sherlearn.params import ARMS, ROBOTS
 from sherlearn.robot import ControlLoop, PairObservation, RobotBackend
 from sherlearn.safety import PairReport, SafetyConfig, SafetyLayer, SafetyMode
@@ -55,6 +58,7 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
         safety: the safety layer's mode; ``safety_config`` its other settings.
         time_limit_s: episode length before truncation.
         render_mode: ``"rgb_array"`` renders the backend's microscope camera.
+        vision: the vision step (``observation.vision``), or None for none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -62,7 +66,8 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
     def __init__(self, backend: RobotBackend, task: TaskSource,
                  safety: str | SafetyMode = "barrier", time_limit_s: float = 60.0,
                  render_mode: str | None = None, width: int = 480, height: int = 480,
-                 safety_config: SafetyConfig | None = None) -> None:
+                 safety_config: SafetyConfig | None = None,
+                 vision: VisionStep | None = None) -> None:
         super().__init__()
         self.backend = backend
         self.task = task
@@ -77,9 +82,10 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.max_steps = int(round(time_limit_s / self.control_dt_s))
         bound = action_bound()
         self.action_space = gym.spaces.Box(-bound, bound, dtype=F32)
+        self.vision = vision
+        feats = OBSERVATION_FEATURES + ((VISION_FEATURE,) if vision is not None else ())
         self.observation_space = gym.spaces.Dict({  # type: ignore[assignment]
-            f.key: gym.spaces.Box(-np.inf, np.inf, (f.dim,), dtype=F32)
-            for f in OBSERVATION_FEATURES
+            f.key: gym.spaces.Box(-np.inf, np.inf, (f.dim,), dtype=F32) for f in feats
         })
         self._steps = 0
         self._t_start = 0.0
@@ -107,6 +113,8 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._t_start = obs.time_s
         self._steps = 0
         self._report = self.task.report()
+        if self.vision is not None:
+            self.vision.reset(self._vessel_order(options), obs)
         return self._observation(obs), self._info(None, {}, obs)
 
     def step(self, action: NDArray[np.floating]
@@ -121,6 +129,8 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
             obs, report = self.loop.tick(arr.astype(float))
             events = self.task.update()
             reward = self.task.reward(events)
+            if self.vision is not None:
+                self.vision.tick(obs)
         except BaseException:
             self.backend.stop()
             raise
@@ -149,12 +159,29 @@ class VesselFollowingEnv(gym.Env[Obs, NDArray[np.float32]]):
     def task_text(self) -> str:
         return str(self._report.get("task", "follow the vessels"))
 
+    @property
+    def microscope_frame(self) -> NDArray[np.uint8] | None:
+        """The vision step's latest microscope frame (None without vision): reuse it rather
+        than rendering again."""
+        return None if self.vision is None else self.vision.frame
+
+    def _vessel_order(self, options: dict[str, Any] | None) -> tuple[str, ...]:
+        order = tuple((options or {}).get("vessel_order") or self._report.get("order") or ())
+        if not order:
+            raise ConfigError("the vision step needs the trial's vessel order and the task "
+                              "publishes none: pass env.reset(options={'vessel_order': "
+                              "('red', 'green', 'blue', 'yellow')}) in the order of the plan")
+        return tuple(str(v) for v in order)
+
     def _observation(self, obs: PairObservation) -> Obs:
         task = self._report
         target = np.asarray(task.get("target_rel_m", [math.nan] * 3), dtype=float)
-        return observation_dict(obs, target, float(task.get("is_pin", math.nan)),
-                                float(task.get("progress", math.nan)), self.handle_wrench,
-                                self.pedal)
+        out = observation_dict(obs, target, float(task.get("is_pin", math.nan)),
+                               float(task.get("progress", math.nan)), self.handle_wrench,
+                               self.pedal)
+        if self.vision is not None:
+            out[VISION_FEATURE.key] = self.vision.output
+        return out
 
     def _info(self, report: PairReport | None, events: dict[str, float],
               obs: PairObservation) -> dict[str, Any]:
