@@ -41,11 +41,12 @@ def reference(spec: str, version: str, seconds: float, seed: int = 0) -> dict[st
     """``spec``'s actions and states, run by the episode runner on a fresh ``version`` env."""
     env = make_env(version=version, time_limit_s=seconds)
     agent = make_agent(parse_agent(spec), seed=seed)
-    rows: dict[str, list[np.ndarray]] = {"action": [], "observation.state": []}
+    rows: dict[str, list[np.ndarray]] = {}
 
     def keep(frame: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        for k, v in rows.items():
-            v.append(frame[k])
+        for k in ("action", "observation.state", VISION):
+            if k in frame:
+                rows.setdefault(k, []).append(frame[k])
 
     try:
         run_episode(env, agent, seed=seed, hooks=EpisodeHooks(
@@ -60,11 +61,11 @@ def test_the_default_is_the_expert_on_v1(tmp_path: Path) -> None:
     assert cli.main(["record", "--root", str(root), "--episode-time-s", "0.3", *FLAGS]) == 0
     cond = read_conditions(root)[0]
     assert cond["operator"] == "expert" and cond["version"] == "v1"
-    got = columns(root, "action", "observation.state")
+    got = columns(root, "action", "observation.state", VISION)
     want = reference("expert", "v1", 0.3)
     assert got["action"].shape == (30, 12)
-    np.testing.assert_array_equal(got["action"], want["action"])
-    np.testing.assert_array_equal(got["observation.state"], want["observation.state"])
+    for key in ("action", "observation.state", VISION):  # v1's vision step is on by default
+        np.testing.assert_array_equal(got[key], want[key])
     v0 = reference("expert", "v0", 0.3)
     assert not np.allclose(got["observation.state"], v0["observation.state"])
 
@@ -133,9 +134,16 @@ class WithVision(gym.Wrapper):  # type: ignore[type-arg]
         return (self._add(obs), *rest)
 
 
-def _record(root: Path, env: Any, resume: bool = False) -> Any:
-    cfg = RecordConfig(root=root, episodes=1, fps=50, resume=resume, progress=False, log=False,
-                       version="v1")
+def plain(seconds: float) -> Any:
+    """A v1 environment without its vision step."""
+    env = make_env(version="v1", time_limit_s=seconds, vision=False)
+    assert VISION not in env.observation_space.spaces
+    return env
+
+
+def _record(root: Path, env: Any, resume: bool = False, log: Path | None = None) -> Any:
+    cfg = RecordConfig(root=root, episodes=1, fps=50, resume=resume, progress=False,
+                       log=log is not None, log_path=log, version="v1")
     try:
         return record_session(cfg, make_agent(parse_agent("expert")), env=env,
                               controls=Controls(keyboard=False))
@@ -145,7 +153,7 @@ def _record(root: Path, env: Any, resume: bool = False) -> Any:
 
 def test_vision_is_recorded_where_the_observation_has_it(tmp_path: Path) -> None:
     root = tmp_path / "d"
-    _record(root, WithVision(make_env(version="v1", time_limit_s=0.2)))
+    _record(root, WithVision(plain(0.2)))
     got = columns(root, VISION, "observation.state")
     assert got[VISION].shape == (10, 10)  # 0.2 s at 50 fps
     np.testing.assert_array_equal(got[VISION], 2.0 * got["observation.state"][:, :10])
@@ -153,13 +161,23 @@ def test_vision_is_recorded_where_the_observation_has_it(tmp_path: Path) -> None
     assert ds.meta.features[VISION]["names"] == list(VISION_FEATURE.names)
     assert tuple(ds[3][VISION].shape) == (10,)
     with pytest.raises(DatasetError, match="only in the dataset: observation.vision"):
-        _record(root, make_env(version="v1", time_limit_s=0.1), resume=True)
+        _record(root, plain(0.1), resume=True)
+
+
+def test_the_log_holds_vision_and_converts_back(tmp_path: Path) -> None:
+    from sherlearn.record.convert import convert_log
+
+    root, log = tmp_path / "d", tmp_path / "s.mcap"
+    _record(root, WithVision(plain(0.2)), log=log)
+    convert_log(log, tmp_path / "back")
+    got, back = columns(root, VISION), columns(tmp_path / "back", VISION)
+    np.testing.assert_array_equal(back[VISION], got[VISION])
 
 
 def test_resume_without_vision_goes_on_without_it(tmp_path: Path) -> None:
     root = tmp_path / "d"
-    _record(root, make_env(version="v1", time_limit_s=0.1))
-    res = _record(root, WithVision(make_env(version="v1", time_limit_s=0.1)), resume=True)
+    _record(root, plain(0.1))
+    res = _record(root, WithVision(plain(0.1)), resume=True)
     assert res.total_episodes == 2
     ds = load_dataset(root)
     assert VISION not in ds.meta.features and ds.num_episodes == 2

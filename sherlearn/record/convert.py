@@ -4,9 +4,9 @@
       -> EpisodeWriter (create or resume) -> dataset + conditions
 
 Only attempts the session saved are converted (re-recorded or interrupted ones are skipped,
-unless ``include_unsaved``); each keeps its task and condition. The dataset is state-only: the
-log's microscope images (JPEG on ``/microscope/image``, with ``record --video``) are for
-viewing, not converted.
+unless ``include_unsaved``); each keeps its task and condition, and ``observation.vision``
+where the session had it. The dataset is state-only: the log's microscope images (JPEG on
+``/microscope/image``, with ``record --video``) are for viewing, not converted.
 """
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from sherlearn.errors import ConfigError, DatasetError
+from sherlearn.features import VISION_FEATURE
 from sherlearn.record.mcap_read import Attempt, feature_names_match, read_session
-from sherlearn.record.spec import DEFAULT_REPO_ID, DEFAULT_ROBOT_TYPE
+from sherlearn.record.spec import DEFAULT_REPO_ID, DEFAULT_ROBOT_TYPE, dataset_features
 from sherlearn.record.writer import EpisodeWriter
 
 
@@ -56,7 +57,8 @@ def convert_log(log: str | Path, root: str | Path, repo_id: str | None = None,
                 continue
             if writer is None:
                 writer = _open_writer(root, repo_id or meta.get("repo_id", DEFAULT_REPO_ID), fps,
-                                      meta.get("robot_type", DEFAULT_ROBOT_TYPE), resume)
+                                      meta.get("robot_type", DEFAULT_ROBOT_TYPE), resume,
+                                      VISION_FEATURE.key in meta["features"])
             result.episodes.append(_write_attempt(writer, att, stride, fps, Path(log).name))
     finally:
         if writer is not None:
@@ -95,9 +97,10 @@ def _skip(att: Attempt, include_unsaved: bool) -> str | None:
 
 
 def _open_writer(root: str | Path, repo_id: str, fps: int, robot_type: str,
-                 resume: bool) -> EpisodeWriter:
-    return (EpisodeWriter.resume(root, repo_id, fps, robot_type)
-            if resume else EpisodeWriter.create(root, repo_id, fps, robot_type))
+                 resume: bool, vision: bool) -> EpisodeWriter:
+    feats = dataset_features(vision=vision)
+    return (EpisodeWriter.resume(root, repo_id, fps, robot_type, feats)
+            if resume else EpisodeWriter.create(root, repo_id, fps, robot_type, features=feats))
 
 
 def _write_attempt(writer: EpisodeWriter, att: Attempt, stride: int, fps: int,

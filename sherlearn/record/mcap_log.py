@@ -7,7 +7,8 @@ CLI read (``foxglove/sherlearn_layout.json`` lays out its panels for this log). 
 ``/session``           once, first: control rate, dataset fps, repo id, robot type, features
 ``/episode``           attempt events: ``start`` (task, condition), ``saved`` (episode index),
                        ``discarded`` (reason: re-record, interrupted, ...)
-``/observation``       every tick: each ``observation.*`` feature as {element name: value} (SI)
+``/observation``       every tick: each ``observation.*`` feature as {element name: value} (SI);
+                       ``vision`` (``observation.vision``) where the environment has it
 ``/action``            every tick: the nominal twist, {right_vx: ..., left_wz: ...} [m/s, rad/s]
 ``/safety``            every tick: each ``safety.*`` feature as {element name: value}
 ``/right/sclera_force`` every tick: fx_mN, fy_mN, norm_mN (for plots)
@@ -55,7 +56,7 @@ import numpy as np
 import orjson
 from numpy.typing import NDArray
 
-from sherlearn.features import ACTION_FEATURE, SAFETY_FEATURES, Feature
+from sherlearn.features import ACTION_FEATURE, SAFETY_FEATURES, VISION_FEATURE, Feature
 from sherlearn.params import SCLERA_LIMIT_N
 from sherlearn.record import foxglove_msgs as fox
 from sherlearn.record.mcap_read import Attempt, SessionInfo, feature_names_match, read_session
@@ -190,6 +191,8 @@ class SessionLog:
         obs = dict(head)
         for f in LOGGED_OBSERVATION:
             obs[f.key.removeprefix("observation.")] = _named(f, frame[f.key])
+        if (vision := frame.get(VISION_FEATURE.key)) is not None:
+            obs["vision"] = _named(VISION_FEATURE, vision)
         self._send("/observation", obs, t_ns)
         self._send("/action", {**head, **_named(ACTION_FEATURE, frame["action"])}, t_ns)
         saf = dict(head)

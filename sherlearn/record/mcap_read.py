@@ -20,6 +20,7 @@ from sherlearn.features import (
     FEATURE_BY_KEY,
     OBSERVATION_FEATURES,
     SAFETY_FEATURES,
+    VISION_FEATURE,
     Feature,
 )
 from sherlearn.record.mcap_schemas import LOG_FORMAT, LOGGED_OBSERVATION
@@ -58,6 +59,8 @@ def _frame(obs: Mapping[str, Any], act: Mapping[str, Any],
     frame = {}
     for f in LOGGED_OBSERVATION:
         frame[f.key] = _vec(f, obs[f.key.removeprefix("observation.")])
+    if (vision := obs.get("vision")) is not None:
+        frame[VISION_FEATURE.key] = _vec(VISION_FEATURE, vision)
     for f in OBSERVATION_FEATURES:
         if (src := getattr(f, "copy_of", None)) is not None:
             frame[f.key] = frame[src].copy()
@@ -206,6 +209,8 @@ def feature_names_match(meta: Mapping[str, Any]) -> list[str]:
     if not isinstance(feats, Mapping):
         return ["the log declares no features"]
     want = {k: v.lerobot() for k, v in FEATURE_BY_KEY.items()}
+    if VISION_FEATURE.key in feats:  # the environment's vision step was on
+        want[VISION_FEATURE.key] = VISION_FEATURE.lerobot()
     # the log holds the float features; images and the per-episode condition string are not
     have = {k: v for k, v in feats.items() if v.get("dtype") not in ("video", "image", "string")}
     return feature_mismatch(have, want)

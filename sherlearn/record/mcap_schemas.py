@@ -13,6 +13,7 @@ from sherlearn.features import (
     JOINTS,
     OBSERVATION_FEATURES,
     SAFETY_FEATURES,
+    VISION_FEATURE,
     Feature,
 )
 
@@ -47,9 +48,7 @@ def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
     return {
         "/session": ("sherlearn.Session", _session_schema()),
         "/episode": ("sherlearn.EpisodeEvent", _episode_schema()),
-        "/observation": ("sherlearn.Observation",
-                         _group_schema("sherlearn.Observation", LOGGED_OBSERVATION,
-                                       "observation.")),
+        "/observation": ("sherlearn.Observation", _observation_schema()),
         "/action": ("sherlearn.Action", _action_schema()),
         "/safety": ("sherlearn.Safety",
                     _group_schema("sherlearn.Safety", SAFETY_FEATURES, "safety.")),
@@ -57,6 +56,14 @@ def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
         "/left/sclera_force": ("sherlearn.ScleraForce", arm_force),
         "/joint_state": ("sherlearn.JointState", _joint_schema()),
     }
+
+
+def _observation_schema() -> dict[str, Any]:
+    """``/observation``: every logged observation feature, and ``vision`` where the
+    environment has it (not required: v0's logs and those from before it have none)."""
+    schema = _group_schema("sherlearn.Observation", LOGGED_OBSERVATION, "observation.")
+    schema["properties"]["vision"] = _vector_schema(VISION_FEATURE)
+    return schema
 
 
 def _sclera_force_schema() -> dict[str, Any]:
