@@ -181,3 +181,13 @@ def test_resume_without_vision_goes_on_without_it(tmp_path: Path) -> None:
     assert res.total_episodes == 2
     ds = load_dataset(root)
     assert VISION not in ds.meta.features and ds.num_episodes == 2
+
+
+def test_resume_takes_the_dataset_s_fps(tmp_path: Path) -> None:
+    root = tmp_path / "d"
+    assert cli.main(["record", "--root", str(root), "--fps", "20", "--episode-time-s", "0.2",
+                     *FLAGS]) == 0
+    assert cli.main(["record", "--root", str(root), "--resume", "--episode-time-s", "0.2",
+                     *FLAGS]) == 0
+    ds = load_dataset(root)
+    assert ds.fps == 20 and ds.num_episodes == 2 and ds.num_frames == 8

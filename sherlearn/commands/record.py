@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--fps", type=positive_int, default=None,
                    help=f"dataset fps; must divide the {CONTROL_RATE_HZ} Hz control rate "
                    f"(default {CONTROL_RATE_HZ}; {VIDEO_FPS} with --video: the microscope "
-                   "video's rate, the dataset's too)")
+                   "video's rate, the dataset's too; with --resume the dataset's)")
     p.add_argument("--seed", type=seed, default=0,
                    help="seed of episode 0; episode i uses seed+i (default 0)")
     add_safety_argument(p)
@@ -168,6 +168,15 @@ def _robot_env(args: argparse.Namespace) -> Any:
                     master_uri=args.master_uri)
 
 
+def _default_fps(args: argparse.Namespace) -> int:
+    """--fps unless given: the resumed dataset's, else 25 with --video, else the control rate."""
+    if args.resume:
+        from sherlearn.record.sidecar import read_info
+
+        return int(read_info(args.root)["fps"])
+    return VIDEO_FPS if args.video else CONTROL_RATE_HZ
+
+
 def _pair(size: list[int] | None) -> tuple[int, int] | None:
     return None if size is None else (int(size[0]), int(size[1]))
 
@@ -182,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
     from sherlearn.agents.builtin import check_deployable
 
     check_deployable(who.agent, args.robot)  # no simulator's waypoint on the real pair
-    fps = args.fps or (VIDEO_FPS if args.video else CONTROL_RATE_HZ)
+    fps = args.fps or _default_fps(args)
     cfg = RecordConfig(
         root=args.root, repo_id=args.repo_id, episodes=args.episodes, fps=fps,
         version=resolve_version(args), seed=args.seed, safety=args.safety, mode=who.mode,
