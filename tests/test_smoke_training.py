@@ -18,8 +18,10 @@ from sherlearn.params import SCLERA_LIMIT_N
 def test_record_train_bc_evaluate(tmp_path: Path) -> None:
     demos = record_scripted(tmp_path / "demos", [0, 1, 2, 3])
     out = tmp_path / "bc"
+    # v0 records no observation.vision: without the simulator's waypoint (--privileged) the
+    # policy would not see where the vessels go; 4 episodes: none held out (below 5)
     assert main(["train", "--dataset", str(demos), "--policy", "bc", "--output", str(out),
-                 "--steps", "1500", "--seed", "0", "--no-progress"]) == 0
+                 "--steps", "1500", "--seed", "0", "--no-progress", "--privileged"]) == 0
     log = json.loads((out / "train_log.json").read_text())
     assert log["loss_last_20"] < 0.2 * log["loss_first_20"], log
 

@@ -104,6 +104,11 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
                    "waypoint (target_dx/dy/dz, target_is_pin, trial_progress) included; such a "
                    "policy is refused on --robot ros (default: the state without it, plus "
                    "observation.vision when the dataset has it)")
+    p.add_argument("--val-episodes", type=nonnegative_int, default=None, metavar="N",
+                   help="bc/act/diffusion: hold the last N episodes out of training and report "
+                   "the open-loop action error per chunk slot on them (OUTPUT/open_loop.json, "
+                   ".png) at each checkpoint, beside the error of their mean action (default: "
+                   "10%% of the episodes, at least 1 from 5 episodes, none below; 0: off)")
     p.add_argument("--save-every", type=nonnegative_int, default=0, help="checkpoint every N steps (0: end)")
 
 
@@ -151,7 +156,7 @@ def train_config(args: argparse.Namespace) -> TrainConfig:
     d = supervised_defaults(args.policy)
     return TrainConfig(**{"steps": d.steps, "batch_size": d.batch_size, "lr": d.lr,
                           **_given(steps=args.steps, batch_size=args.batch_size, lr=args.lr)},
-                       seed=args.seed, save_every=args.save_every,
+                       seed=args.seed, save_every=args.save_every, val_episodes=args.val_episodes,
                        cosine=args.schedule == "cosine")
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sherlearn.errors import CheckpointError, ConfigError
 from sherlearn.features import PRIVILEGED_STATE_NAMES
@@ -87,7 +88,7 @@ class Composer:
     def spec(self) -> FeatureSpec:
         return FeatureSpec(self.selection.target, (self.dim,), self.selection.names)
 
-    def stats(self, stats: Mapping[str, Mapping[str, Any]]) -> dict[str, np.ndarray]:
+    def stats(self, stats: Mapping[str, Mapping[str, Any]]) -> dict[str, NDArray[np.float32]]:
         """The composed vector's statistics: each source's, sliced element-wise."""
         return {s: np.concatenate([np.asarray(stats[k][s], dtype=np.float32).reshape(-1)[i]
                                    for k, i in self.index])
@@ -127,9 +128,15 @@ def check_deployable(policy_or_config: Any, robot: str, path: Any = None) -> Non
 def _folder_config(folder: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """A checkpoint folder's config, read without loading weights (lerobot-train's own
     folders: no selection, the whole observation.state)."""
-    from sherlearn.policies import lerobot_pretrained
-    from sherlearn.policies.checkpoint import read_config
+    import json
 
-    if lerobot_pretrained.is_lerobot_pretrained(folder):
-        return {}, {STATE_KEY: None}
+    from sherlearn.policies.checkpoint import CONFIG, SHERLEARN_CONFIG, read_config
+
+    if not (folder / SHERLEARN_CONFIG).is_file():
+        try:
+            lerobots = json.loads((folder / CONFIG).read_text())
+        except (OSError, ValueError):
+            lerobots = None
+        if isinstance(lerobots, dict) and "type" in lerobots and "format" not in lerobots:
+            return {}, {STATE_KEY: None}
     return read_config(folder), None

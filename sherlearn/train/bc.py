@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from sherlearn.policies.bc import KIND, BCConfig, BCModel
 from sherlearn.policies.specs import ACTION_KEY
@@ -31,8 +32,11 @@ class BCLearner:
         self._offsets = np.arange(self.cfg.chunk)
 
     def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        return self.batch(self.columns.draw(rng, batch_size))
+
+    def batch(self, idx: NDArray[np.int64]) -> dict[str, torch.Tensor]:
+        """The windows of rows ``idx``: the observation, the action chunk and its pad mask."""
         c = self.columns
-        idx = rng.integers(0, c.num_frames, size=batch_size)
         out = {k: self._tensors[k][idx] for k in self.cfg.inputs}
         act, pad = window(c.arrays[ACTION_KEY], idx, self._offsets, c.ep_start, c.ep_end)
         out[ACTION_KEY] = torch.from_numpy(act)

@@ -27,6 +27,7 @@ class TrainConfig:
     seed: int = 0
     save_every: int = 0  # 0: only at the end
     log_every: int = 25
+    val_episodes: int | None = None  # held out for the open-loop error; None: default_val_episodes
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size"):
@@ -36,6 +37,13 @@ class TrainConfig:
             raise ConfigError(f"lr must be > 0, got {self.lr}")
         if self.save_every < 0 or self.warmup_steps < 0:
             raise ConfigError("save_every and warmup_steps must be >= 0")
+        if self.val_episodes is not None and self.val_episodes < 0:
+            raise ConfigError(f"val_episodes must be >= 0, got {self.val_episodes}")
+
+
+def default_val_episodes(episodes: int) -> int:
+    """Episodes held out by default: 10 % (rounded), at least 1 from 5 episodes, none below."""
+    return 0 if episodes < 5 else max(1, round(0.1 * episodes))
 
 
 RL_KINDS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sherlearn.errors import DatasetError
+from sherlearn.errors import ConfigError, DatasetError
 from sherlearn.policies.specs import ACTION_KEY, DEFAULT_INPUTS, FeatureSpec, InputSelection
 
 
@@ -39,6 +39,7 @@ class Columns:
     image_keys: tuple[str, ...] = ()
     selection: InputSelection | None = None  # composed into arrays[selection.target]
     sources: dict[str, FeatureSpec] = field(default_factory=dict)  # the selection's sources
+    train_rows: NDArray[np.int64] | None = None  # rows trained on (None: all; see hold_out)
 
     @property
     def num_frames(self) -> int:
@@ -54,11 +55,35 @@ class Columns:
             return self
         frame_in_ep = np.arange(self.num_frames) - self.ep_start
         keep = np.flatnonzero(frame_in_ep % stride == 0)
+        if self.train_rows is not None:
+            raise ConfigError("subsample the columns before holding episodes out")
         arrays = {k: v[keep] for k, v in self.arrays.items()}
         ep = self.episode_index[keep]
         start, end = _bounds(ep)
         return replace(self, arrays=arrays, episode_index=ep, ep_start=start, ep_end=end,
                        fps=self.fps // stride)
+
+    def draw(self, rng: np.random.Generator, size: int) -> NDArray[np.int64]:
+        """``size`` rows to train on, uniformly (held-out episodes never)."""
+        if self.train_rows is None:
+            return rng.integers(0, self.num_frames, size=size)
+        return self.train_rows[rng.integers(0, self.train_rows.size, size=size)]
+
+    def episodes(self) -> list[int]:
+        return [int(e) for e in np.unique(self.episode_index)]
+
+    def hold_out(self, n: int) -> tuple[Columns, list[int], NDArray[np.int64]]:
+        """The last ``n`` episodes held out: (columns that train on the rest, the held-out
+        episode indices, their rows). ``n`` 0: nothing held out."""
+        eps = self.episodes()
+        if n == 0:
+            return self, [], np.zeros(0, dtype=np.int64)
+        if n >= len(eps):
+            raise ConfigError(f"--val-episodes {n} leaves nothing to train on: the dataset "
+                              f"{self.root} has {len(eps)} episodes; pass fewer (0: none)")
+        val = eps[-n:]
+        held = np.isin(self.episode_index, val)
+        return (replace(self, train_rows=np.flatnonzero(~held)), val, np.flatnonzero(held))
 
     def input_features(self, keys: Sequence[str]) -> dict[str, Any]:
         """The checkpoint's ``features.inputs`` for model inputs ``keys``: the observation's

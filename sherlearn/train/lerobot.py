@@ -83,8 +83,11 @@ class LerobotLearner:
         return self.module.policy.config
 
     def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        return self.batch(self.columns.draw(rng, batch_size))
+
+    def batch(self, idx: NDArray[np.int64]) -> dict[str, torch.Tensor]:
+        """lerobot's windows of rows ``idx`` (action chunk, pad mask, observation history)."""
         c, cfg = self.columns, self._cfg
-        idx = rng.integers(0, c.num_frames, size=batch_size)
         act, pad = window(c.arrays[ACTION_KEY], idx, np.asarray(cfg.action_delta_indices),
                           c.ep_start, c.ep_end)
         out = {ACTION_KEY: torch.from_numpy(act), "action_is_pad": torch.from_numpy(pad)}

@@ -73,8 +73,9 @@ def _lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
 
 def fit(learner: Learner, cfg: TrainConfig, output: str | Path, resume: bool = False,
         extra_config: dict[str, Any] | None = None, optimizer: torch.optim.Optimizer | None = None,
-        progress: bool = True) -> TrainResult:
-    """Train ``learner`` for ``cfg.steps`` steps in total and write the checkpoint to ``output``."""
+        progress: bool = True, on_save: Callable[[int], None] | None = None) -> TrainResult:
+    """Train ``learner`` for ``cfg.steps`` steps in total and write the checkpoint to ``output``;
+    ``on_save(step)`` runs in the main process after each checkpoint (the held-out error)."""
     from accelerate import Accelerator
     from tqdm import tqdm
 
@@ -106,9 +107,15 @@ def fit(learner: Learner, cfg: TrainConfig, output: str | Path, resume: bool = F
             bar.set_postfix(loss=f"{ema:.4f}", **{k: f"{v:.3g}" for k, v in info.items()})
         if cfg.save_every and (step + 1) % cfg.save_every == 0 and step + 1 < cfg.steps:
             _save(acc, output, config, module, opt, sched, step + 1, losses)
+            if on_save is not None and acc.is_main_process:
+                paused = time.perf_counter()
+                on_save(step + 1)
+                t0 += time.perf_counter() - paused  # not training time
     bar.close()
     wall = time.perf_counter() - t0
     _save(acc, output, config, module, opt, sched, cfg.steps, losses)
+    if on_save is not None and acc.is_main_process:
+        on_save(cfg.steps)
     acc.wait_for_everyone()
     result = _result(cfg, start, losses, wall, acc.num_processes)
     if acc.is_main_process:

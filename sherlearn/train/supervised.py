@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -9,9 +10,10 @@ from typing import Any
 
 from sherlearn.errors import ConfigError
 from sherlearn.policies.specs import ACTION_KEY, DEFAULT_INPUTS
-from sherlearn.train.config import ModelOptions, TrainConfig
+from sherlearn.train.config import ModelOptions, TrainConfig, default_val_episodes
 from sherlearn.train.data import Columns, compose_columns, load_columns
 from sherlearn.train.loop import TrainResult, fit, seed_everything
+from sherlearn.train.open_loop import OpenLoop, Validation
 
 
 @dataclass
@@ -21,13 +23,20 @@ class SupervisedReport:
     result: TrainResult
     frames: int
     episodes: int
+    open_loop: OpenLoop | None = None  # the held-out episodes' error at the end
 
     def summary(self) -> str:
         r = self.result
-        return (f"trained {self.kind} on {self.frames} frames ({self.episodes} episodes): "
+        line = (f"trained {self.kind} on {self.frames} frames ({self.episodes} episodes): "
                 f"{r.steps} steps, loss {r.first_loss:.4f} -> {r.last_loss:.4f}, "
                 f"{r.wall_s:.1f} s, {r.samples_per_s:.0f} samples/s on {r.num_processes} "
                 f"process(es); checkpoint in {self.output}/")
+        if self.open_loop is None:
+            return line
+        beats = self.open_loop.beats_baseline()
+        return (f"{self.open_loop.table()}\nbeats the mean action: "
+                f"{', '.join(f'{g} {b}' for g, b in beats.items())} (open_loop.json, "
+                f"open_loop.png in {self.output}/)\n{line}")
 
 
 def _check_resume(output: Path, kind: str) -> None:
@@ -44,18 +53,27 @@ def _check_resume(output: Path, kind: str) -> None:
 def _columns(dataset: str | Path, fps: int | None, privileged: bool = False) -> Columns:
     """The dataset's columns with the policy's inputs composed (:mod:`sherlearn.policies.inputs`):
     without the simulator's waypoint unless ``privileged``, with observation.vision if present."""
-    from sherlearn.policies.inputs import NO_VISION_WARNING, select_inputs
+    from sherlearn.policies.inputs import select_inputs
     from sherlearn.policies.specs import VISION_KEY
 
     cols = load_columns(dataset, (*DEFAULT_INPUTS, ACTION_KEY), optional=(VISION_KEY,))
-    if VISION_KEY not in cols.arrays and not privileged:
-        print(NO_VISION_WARNING.format(root=dataset), file=sys.stderr)
     cols = compose_columns(cols, select_inputs(cols.specs, privileged))
     if fps:
         if fps > cols.fps or cols.fps % fps:
             raise ConfigError(f"--fps must divide the dataset's {cols.fps} fps, got {fps}")
         cols = cols.subsample(cols.fps // fps)
     return cols
+
+
+def _warn_without_vision(cols: Columns, dataset: str | Path) -> None:
+    """One line (main process) when the inputs hold neither vision nor the waypoint."""
+    from sherlearn.policies.inputs import NO_VISION_WARNING
+    from sherlearn.policies.specs import VISION_KEY
+
+    sel = cols.selection
+    if sel is not None and VISION_KEY not in sel.keys and not sel.privileged \
+            and os.environ.get("RANK", "0") == "0":
+        print(NO_VISION_WARNING.format(root=dataset), file=sys.stderr)
 
 
 def make_learner(kind: str, cols: Columns, model: ModelOptions) -> Any:
@@ -85,6 +103,15 @@ def train_supervised(kind: str, dataset: str | Path, output: str | Path, cfg: Tr
         _check_resume(output, kind)
     seed_everything(cfg.seed)  # the same initial weights in every process
     cols = _columns(dataset, fps, privileged)
+    n_val = default_val_episodes(cols.num_episodes) if cfg.val_episodes is None \
+        else cfg.val_episodes
+    cols, val_eps, val_rows = cols.hold_out(n_val)
+    _warn_without_vision(cols, dataset)
     learner = make_learner(kind, cols, model or ModelOptions())
-    result = fit(learner, cfg, output, resume=resume, progress=progress)
-    return SupervisedReport(kind, output, result, cols.num_frames, cols.num_episodes)
+    validation = Validation(learner, val_rows, val_eps, output, cfg.seed) if val_eps else None
+    extra = {"validation": {"episodes": val_eps, "frames": int(val_rows.size)}}
+    result = fit(learner, cfg, output, resume=resume, progress=progress, extra_config=extra,
+                 on_save=validation)
+    trained = cols.num_frames - int(val_rows.size)
+    return SupervisedReport(kind, output, result, trained, cols.num_episodes - len(val_eps),
+                            validation.last if validation else None)
