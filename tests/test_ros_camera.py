@@ -317,3 +317,82 @@ def test_a_frame_through_the_topic_equals_the_standins_render(tmp_path: Path) ->
     # after the reset: the new trial's view (seed 11 rendered here), not the last trial's
     assert res["to_new_layout"] < 0.25 * res["to_old_view"], res
     assert "no microscope image on /no/camera within 1.0 s" in res["missing"]
+
+
+ENV_ON_ROS = textwrap.dedent("""
+    # the environment on robot="ros" (v1: vision on) against `sherlearn standin --version v1`
+    import json, sys
+    import numpy as np
+    from sherlearn.env.factory import make_env
+    from sherlearn.features import VISION_FEATURE
+    out, uri, calib = sys.argv[1], sys.argv[2], sys.argv[3]
+    env = make_env(robot="ros", version="v1", time_limit_s=2.0, master_uri=uri,
+                   ros={"connect_timeout_s": 20.0, "stale_after_s": 1.0,
+                        "camera_calibration": calib})
+    try:
+        obs, _ = env.reset(seed=4)
+        rows = [obs[VISION_FEATURE.key]]
+        for _ in range(60):  # still: zero velocity on both arms
+            obs, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+            rows.append(obs[VISION_FEATURE.key])
+        frame = env.microscope_frame
+        res = {"space": list(env.observation_space[VISION_FEATURE.key].shape),
+               "dtype": str(rows[-1].dtype), "rows": np.asarray(rows, float).tolist(),
+               "frame": list(frame.shape) if frame is not None else None,
+               "rate_hz": env.vision.rate_hz, "order": list(env.task.report()["order"]),
+               "camera": env.vision.camera.to_dict()}
+    finally:
+        env.close()
+    json.dump(res, open(out, "w"))
+""")
+
+
+@needs_ros
+def test_the_environment_on_ros_produces_observation_vision(tmp_path: Path) -> None:
+    pytest.importorskip("sherlearn.env.vision")
+    from sherlearn.env.layout import LayoutConfig
+    from sherlearn.env.vision import scene_camera
+    from sherlearn.features import VISION_NAMES
+    from sherlearn.params import EyeParams
+    from sherlearn.perception.camera import PinholeCamera
+    from sherlearn.robot.ros.auth import new_key_file
+    from sherlearn.robot.ros.node import RosCore
+
+    key = new_key_file(tmp_path / "command.key")
+    out = tmp_path / "res.json"
+    # the real pair's registration file: the scene's microscope at 256 px, 0.1 mm off in x
+    cam, _ = scene_camera(256, 256, EyeParams(), LayoutConfig().view_half_angle_rad)
+    d = cam.to_dict()
+    d["pos_s_cam"] = [d["pos_s_cam"][0] + 1e-4, *d["pos_s_cam"][1:]]
+    calib = tmp_path / "microscope.json"
+    PinholeCamera.from_dict(d).to_json(calib)
+    with RosCore() as core:
+        env = {**core.env, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1",
+               "SHERLEARN_ROS_KEY_FILE": str(key), "SHERLEARN_ROS_MASTER_TIMEOUT_S": "5"}
+        standin = subprocess.Popen([sys.executable, "-m", "sherlearn", "standin", "--master-uri",
+                                    core.uri, "--version", "v1"], env=env, cwd=ROOT,
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            p = subprocess.run([sys.executable, "-c", ENV_ON_ROS, str(out), core.uri, str(calib)],
+                               env=env,
+                               capture_output=True, text=True, timeout=240, cwd=ROOT)
+        finally:
+            standin.terminate()
+            log, _ = standin.communicate(timeout=30)
+    assert p.returncode == 0, p.stderr[-3000:] + log[-2000:]
+    res = json.loads(out.read_text())
+    rows = np.asarray(res["rows"])
+    v = {n: rows[:, i] for i, n in enumerate(VISION_NAMES)}
+    assert res["space"] == [10] and res["dtype"] == "float32" and rows.shape == (61, 10)
+    assert res["frame"] == [128, 128, 3] and res["rate_hz"] == 25.0
+    assert sorted(res["order"]) == ["blue", "green", "red", "yellow"]
+    assert np.all(np.isfinite(rows))
+    # the still tool: its tip inside the image, the first vessel's next point seen, heading out
+    assert np.all((0 < v["tip_u"]) & (v["tip_u"] < 1) & (0 < v["tip_v"]) & (v["tip_v"] < 1))
+    assert v["target_seen"].mean() > 0.9 and np.all(v["to_pin"] == 1)
+    assert np.all(v["vessels_done"] == 0)
+    assert "camera /microscope/image_raw 128x128 at 25 Hz" in log
+    # the vision step took the calibration file's camera (resized to its 128 px)
+    used = PinholeCamera.from_dict(res["camera"])
+    assert used == PinholeCamera.from_json(calib).resized(128, 128)
+    assert used.pos_s_cam[0] == pytest.approx(cam.pos_s_cam[0] + 1e-4, abs=1e-12)
