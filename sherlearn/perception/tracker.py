@@ -48,11 +48,11 @@ class TrackerConfig:
     retreat_mm: float = 0.05
     """Moving away by this from the closest approach counts as turning back."""
     turn_back_mm: float = 1.0
-    """Heading out, the tip back along the trunk by this from its farthest point counts as the
-    pin touched too (a pin the tool hides: the right tool's shaft covers a vessel that runs
-    towards its port)."""
+    """Heading out, the tip back towards the intersection by this from its farthest point (in
+    the image) counts as the pin touched too: a pin the tool hides (the right tool's shaft
+    covers a vessel that runs towards its port)."""
     min_out_mm: float = 2.0
-    """... once the tip got this far out along the trunk."""
+    """... once the tip got this far from the intersection."""
     start_mm: float = 1.0
     """A vessel's out phase starts with the tip this close to the intersection (the first
     vessel's: the tool comes from its home to the intersection first, the task's first
@@ -74,8 +74,7 @@ class TrackerState:
     pin: Array | None = None  # the current vessel's pin, last seen
     pin_px: int = 0  # its largest core so far
     closest: float = math.inf  # the tip's closest approach to the pin so far [px]
-    farthest: float = 0.0  # the tip's farthest position out along the trunk [px]
-    s_tip: float = 0.0  # the tip's position along the trunk [px]
+    farthest: float = 0.0  # the tip's farthest distance from the intersection, heading out [px]
     pin_rel: Array | None = None  # the pin relative to the intersection, when last seen
     started: bool = False  # the tip was at the intersection since this vessel began
     intersection: Array | None = None
@@ -164,9 +163,12 @@ class TaskTracker:
                 if d <= self._px(cfg.press_mm) or d > st.closest + self._px(cfg.retreat_mm):
                     st.to_pin = False
                 st.closest = min(st.closest, d)
-        if st.to_pin and st.farthest >= self._px(cfg.min_out_mm) and (
-                st.s_tip < st.farthest - self._px(cfg.turn_back_mm)):
-            st.to_pin = False
+        if st.to_pin and st.intersection is not None:
+            out = float(np.hypot(*(tip - st.intersection)))
+            st.farthest = max(st.farthest, out)
+            if st.farthest >= self._px(cfg.min_out_mm) and (
+                    out < st.farthest - self._px(cfg.turn_back_mm)):
+                st.to_pin = False
         elif not st.to_pin and st.intersection is not None:
             if float(np.hypot(*(tip - st.intersection))) <= self._px(self.config.home_mm):
                 st.vessel += 1
@@ -178,7 +180,7 @@ class TaskTracker:
         """The next vessel point: along the trunk, in the phase's direction."""
         st = self.state
         st.seen["target"] = False
-        if self.done or st.intersection is None:
+        if self.done or st.intersection is None or not st.started:  # first to the intersection
             if st.intersection is not None:
                 st.target, st.seen["target"] = st.intersection, st.seen["intersection"]
             return
@@ -190,9 +192,7 @@ class TaskTracker:
             return
         st.end = tr.end
         s_tip, ahead = tr.locate(tip), self._px(self.config.lookahead_mm)
-        st.s_tip = s_tip
         if st.to_pin:
-            st.farthest = max(st.farthest, s_tip) if st.started else 0.0
             beyond = s_tip + ahead - tr.length
             st.target = tr.at(s_tip + ahead)
             if tr.occluded and beyond > 0:  # on along its direction, under the tool

@@ -1,5 +1,6 @@
 """A vessel's trunk in the image: the shortest path through its pixels from the intersection to
-its pin (or, with the pin out of view, to its farthest visible point), its side branch left out.
+its pin (or, with the pin out of view, to its farthest visible point where it leaves the view or
+goes under a tool), its side branch left out.
 
 The path runs over a pixel graph: the vessel's pixels and the tools' (the tool occludes the
 vessel, so it is passable, at :data:`TOOL_COST` per pixel of length), each joined to its
@@ -99,8 +100,13 @@ class PixelGraph:
             rows.append(a)
             cols.append(b)
             wts.append(0.5 * (cost[a] + cost[b]) * float(np.hypot(dy, dx)))
-        self.matrix = csr_matrix((np.concatenate(wts), (np.concatenate(rows),
-                                                        np.concatenate(cols))), shape=(n, n))
+        ra, cb = np.concatenate(rows), np.concatenate(cols)
+        self.matrix = csr_matrix((np.concatenate(wts), (ra, cb)), shape=(n, n))
+        mixed = self.is_vessel[ra] != self.is_vessel[cb]
+        self.at_tool = np.zeros(n, dtype=bool)  # vessel pixels next to a tool pixel
+        self.at_tool[ra[mixed]] = True
+        self.at_tool[cb[mixed]] = True
+        self.at_tool &= self.is_vessel
 
     def nearest(self, p: Array, vessel_only: bool = False) -> int:
         """The node nearest the image point ``p`` (-1 on an empty graph)."""
@@ -135,8 +141,8 @@ def trunk(graph: PixelGraph, start: Array, pin: Array | None) -> Trunk | None:
         reach = np.isfinite(d_src) & graph.is_vessel
         if not reach.any():
             return None
-        edge = reach & graph.border(0.5 * min(graph.shape))
-        cand = edge if edge.any() else reach
+        edge = reach & (graph.border(0.5 * min(graph.shape)) | graph.at_tool)
+        cand = edge if edge.any() else reach  # a free end inside the view is a side branch
         end = int(np.argmax(np.where(cand, d_src, -1.0)))
         d_end = graph.distances([end])[0]
     total = d_src[end]
@@ -145,6 +151,5 @@ def trunk(graph: PixelGraph, start: Array, pin: Array | None) -> Trunk | None:
     on = d_src + d_end <= total + TRUNK_SLACK_PX  # the tool's pixels too: occluded stretches
     on[end] = True
     order = np.argsort(d_src[on], kind="stable")
-    tool_near = (~graph.is_vessel) & (((graph.uv - graph.uv[end]) ** 2).sum(axis=1) <= 8.0)
     return Trunk(graph.uv[on][order], d_src[on][order], pin is not None,
-                 pin is None and bool(tool_near.any()))
+                 pin is None and bool(graph.at_tool[end]))
