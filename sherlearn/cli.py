@@ -69,8 +69,12 @@ def build_parser() -> Parser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] != "teleop":  # teleop's window picks its own GL (GLFW)
+        # offscreen rendering (v1's microscope vision step, --video, --render) on a headless
+        # machine; read when mujoco is first imported, so before any command module loads
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    parser = build_parser()
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["demo", *argv]  # no subcommand: the demo, with its flags
     try:
