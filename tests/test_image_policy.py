@@ -16,14 +16,14 @@ import pytest
 from sherlearn.cli import main
 
 KEY = "observation.images.microscope"
-SIZE = 48
+SIZE = 128  # record's default on v1: the vision step's frames, stored as they are
 
 
 @pytest.fixture(scope="module")
 def video_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("img") / "demos"
     rc = main(["record", "--root", str(root), "--version", "v1", "--agent", "expert",
-               "--video", "--video-size", str(SIZE), str(SIZE), "--fps", "25",
+               "--video", "--fps", "25",
                "--episodes", "2", "--episode-time-s", "1.2", "--no-log", "--no-progress",
                "--no-keyboard"])
     if rc == 2:
@@ -174,6 +174,9 @@ def test_the_eval_frame_is_the_recorded_frame(video_demos: Path) -> None:
     try:
         run_episode(env, cam, seed=seed, hooks=EpisodeHooks(before_step=cam.before_step,
                                                             trace=False))
+        vision = env.unwrapped.vision  # v1's vision step: its frame is the one reused
+        assert vision is not None and cam.frame(KEY) is not None
+        np.testing.assert_array_equal(cam.frame(KEY), vision.frame)
     finally:
         env.close()
     n = min(len(seen), len(recorded), len(elsewhere))
@@ -181,8 +184,8 @@ def test_the_eval_frame_is_the_recorded_frame(video_demos: Path) -> None:
     got = np.stack(seen[:n]).astype(float)
     err = np.abs(got - recorded[:n]).mean()
     other = np.abs(got - elsewhere[:n]).mean()  # episode 1: another seed, another layout
-    # the codec (AV1, yuv420p, lerobot's crf 30) blurs the thin coloured vessels: ~4.6 of 255
-    # on average at 48x48; a frame of another layout is several times further away
+    # the codec (AV1, yuv420p, lerobot's crf 30) blurs the thin coloured vessels (~4.6 of 255
+    # on average at 48x48); a frame of another layout is several times further away
     assert err < 8.0 and err < 0.5 * other, (err, other)
 
 
@@ -197,7 +200,7 @@ def test_diffusion_trains_on_the_image_with_its_crop(video_demos: Path, tmp_path
                  "--n-action-steps", "4", "--no-progress"]) == 0
     policy = load_policy(out)
     cfg = policy.config["model"]["lerobot_overrides"]
-    assert cfg["crop_shape"] == [42, 42]  # 7/8 of 48
+    assert cfg["crop_shape"] == [112, 112]  # 7/8 of 128
     obs = _observation(policy, seed=2)
     other = dict(obs, **{KEY: np.zeros((SIZE, SIZE, 3), dtype=np.uint8)})
     acts = []

@@ -1,15 +1,19 @@
 """Camera inputs at run time: a policy trained on a camera feature (``train --images``) gets
 that camera's frame, at the size it was trained on, each time it is asked to act.
 
-    runner: before_step(env) -> CameraInput keeps the env's robot backend
-            policy(obs) -> backend.render(camera, H, W) (uint8 (H, W, 3), as ``record --video``
-            records it) -> obs["observation.images.<camera>"] -> the policy
+    runner: before_step(env) -> CameraInput keeps the env's vision step and robot backend
+            policy(obs) -> the frame, uint8 (H, W, 3) -> obs["observation.images.<camera>"]
+            -> the policy
 
-The frame is rendered only when the policy is asked (inside :class:`~sherlearn.policies.policy.
-AtRate`: at its training rate, not every tick), from the state the observation describes (the
-runner's ``before_step`` comes after the observation and before the action). An observation
-that already holds the key (an environment that publishes the camera) is passed as it is. The
-sim renders with ``SimPair.render``; the real pair's backend renders from its camera topic.
+The frame is what ``record --video`` stored for the same observation: the environment's vision
+step's latest frame (:attr:`sherlearn.env.vision.VisionStep.frame`, v1: 128x128 at 25 Hz, held
+between camera frames) where it has the trained size, so nothing is rendered twice; otherwise
+``backend.render(camera, H, W)`` (the simulated pair's offscreen renderer, the real pair's
+camera topic; a vision step of another size makes the simulated pair rebuild its one renderer
+on each call: record and train at the vision step's size). It is taken only when the policy is
+asked (inside :class:`~sherlearn.policies.policy.AtRate`: at its training rate), after the
+observation it goes with (the runner's ``before_step`` comes after the observation, before
+the action). An observation that already holds the key is passed as it is.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from numpy.typing import NDArray
 from sherlearn.errors import ConfigError
 
 CAMERA_PREFIX = "observation.images."
+VISION_CAMERA_KEY = CAMERA_PREFIX + "microscope"  # the camera the vision step renders
 
 
 def camera_inputs(policy: Any) -> dict[str, tuple[int, int]]:
@@ -46,10 +51,13 @@ class CameraInput:
         self.policy = policy
         self.cameras = dict(cameras)
         self._backend: Any = None
+        self._vision: Any = None  # the env's vision step (its latest frame), if it has one
 
     def before_step(self, env: Any) -> None:
         """The runner's hook: where the frames come from (the env's robot backend)."""
-        backend = getattr(getattr(env, "unwrapped", env), "backend", None)
+        inner_env = getattr(env, "unwrapped", env)
+        backend = getattr(inner_env, "backend", None)
+        self._vision = getattr(inner_env, "vision", None)
         if not callable(getattr(backend, "render", None)):
             raise ConfigError(f"policy {getattr(self.policy, 'path', '')} reads the camera "
                               f"({', '.join(self.cameras)}), but the robot backend "
@@ -71,7 +79,12 @@ class CameraInput:
                               "through sherlearn's episode runner, whose before_step hook gives "
                               "it the environment's camera")
         h, w = self.cameras[key]
-        img = np.asarray(self._backend.render(key[len(CAMERA_PREFIX):], h, w), dtype=np.uint8)
+        held = getattr(self._vision, "frame", None) if key == VISION_CAMERA_KEY else None
+        if held is not None and tuple(np.shape(held)) == (h, w, 3):
+            img = np.asarray(held, dtype=np.uint8)  # the frame the recorder stored
+        else:
+            img = np.asarray(self._backend.render(key[len(CAMERA_PREFIX):], h, w),
+                             dtype=np.uint8)
         if img.shape != (h, w, 3):
             raise ConfigError(f"camera {key} gave a {img.shape} frame; the policy was trained "
                               f"on ({h}, {w}, 3)")
