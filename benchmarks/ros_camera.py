@@ -1,6 +1,6 @@
 """The microscope camera through ROS: frame rate and latency from the stand-in to ``RosPair.render``.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/ros_camera.py [--seconds 10] [--hz 25] [--size 128x128]
+    .venv/bin/python benchmarks/ros_camera.py [--seconds 10] [--hz 25] [--size 128x128] [--version v1]
 
 Starts a roscore and ``sherlearn standin --duration`` (its own process, as on the real path),
 then a client RosPair that observes at 100 Hz and calls ``render("microscope", H, W)`` every
@@ -35,6 +35,7 @@ def main() -> None:
     ap.add_argument("--hz", type=float, default=25.0, help="the stand-in's camera rate")
     ap.add_argument("--size", default="128x128", help="the stand-in's frame size HxW")
     ap.add_argument("--render-size", default="", help="the size render() asks (default: --size)")
+    ap.add_argument("--version", default="v1", choices=("v0", "v1"), help="the stand-in's task")
     args = ap.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -49,7 +50,8 @@ def main() -> None:
         with open(log, "w") as out:
             standin = subprocess.Popen(
                 [sys.executable, "-m", "sherlearn", "standin", "--master-uri", core.uri,
-                 "--camera-hz", str(args.hz), "--camera-size", args.size, "--duration",
+                 "--camera-hz", str(args.hz), "--camera-size", args.size, "--version",
+                 args.version, "--duration",
                  str(args.seconds + 8.0)], env={**core.env, **os.environ}, stdout=out,
                 stderr=subprocess.STDOUT)
             try:

@@ -49,7 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "surgical plant, generated vessel layouts)")
     p.add_argument("--camera-hz", type=nonnegative_float, default=25.0,
                    help="microscope frames per second, rendered offscreen (MUJOCO_GL=egl), a "
-                   "whole number of 10 ms ticks apart (default 25; 0: no camera)")
+                   "whole number of 10 ms ticks apart, while a client subscribes (default 25; 0: "
+                   "no camera)")
     p.add_argument("--camera-size", type=image_size, default=(128, 128), metavar="HxW",
                    help="size of the microscope frames in pixels (default 128x128; the client "
                    "resizes to what its vision step asks)")
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     node = StandIn(cfg, seed=args.seed, version=args.version, camera_hz=args.camera_hz,
                    camera_size=args.camera_size)
     camera = (f"; camera {cfg.camera_topic} {node.camera_size[0]}x{node.camera_size[1]} at "
-              f"{CONTROL_RATE_HZ / node.camera_every:g} Hz" if node.camera_every and cfg.camera_topic
+              f"{CONTROL_RATE_HZ / node.camera_every:g} Hz" if node.camera is not None
               else "; no camera")
     print(f"sherlearn standin: simulating the SHER pair ({args.version}) on {cfg.master_uri} "
           f"(right: {cfg.topics['right'].pose}, left: {cfg.topics['left'].pose}){camera}",

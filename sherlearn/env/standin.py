@@ -95,11 +95,11 @@ class StandIn:
                  camera_size: tuple[int, int] = CAMERA_SIZE) -> None:
         self.config = cfg = config or RosPairConfig()
         self.command_timeout_s = command_timeout_s
+        self._log = log or (lambda s: print(f"sherlearn standin: {s}", flush=True))
         rospy = ensure_node("sherlearn_standin", cfg.master_uri, cfg.connect_timeout_s)
         self._rospy = rospy
         # after the master answered: a stand-in that cannot start leaves no key file behind
         key = key if key is not None else load_key(cfg.key_file or None, create=True)
-        self._log = log or (lambda s: print(f"sherlearn standin: {s}", flush=True))
         self.gates = {arm: CommandGate(arm, cfg.topics[arm], key,
                                        RobotLimits.for_arm(arm, command_timeout_s=command_timeout_s),
                                        max_age_s)
@@ -148,8 +148,12 @@ class StandIn:
         pub = self._rospy.Publisher(self.config.camera_topic,
                                     msgs.msg_class("sensor_msgs/Image"), queue_size=1)
         self._camera_pub = pub
-        return CameraThread(self.sim.model, self.camera_size,
-                            lambda frame, stamp: pub.publish(msgs.make_image(frame, stamp)))
+        try:
+            return CameraThread(self.sim.model, self.camera_size,
+                                lambda frame, stamp: pub.publish(msgs.make_image(frame, stamp)))
+        except ConfigError as err:  # the robots still run; a client asking for frames is told
+            self._log(f"{err}; running without a camera")
+            return None
 
     def _connect_arm(self, arm: str) -> dict[str, Any]:
         """The arm's reading publishers; its signed command topic and plain ones subscribed."""

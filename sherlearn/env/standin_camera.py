@@ -47,8 +47,7 @@ class CameraThread:
         self._started.wait()
         if self._error:
             raise ConfigError(f"the stand-in's camera: offscreen rendering failed "
-                              f"({self._error}); set MUJOCO_GL=egl (or osmesa), or pass "
-                              "--camera-hz 0")
+                              f"({self._error}); set MUJOCO_GL=egl")
 
     def offer(self, data: Any, stamp: Any) -> bool:
         """Capture ``data``'s scene now for the next frame; False (dropped) while busy."""

@@ -10,6 +10,8 @@
   (``python -m sherlearn.robot.ros.gate``);
 - :mod:`sherlearn.env.standin` (the environment layer: it runs the sim and its task): the MuJoCo
   pair as a ROS node (``sherlearn standin``);
+- :mod:`sherlearn.robot.ros.camera`: the microscope camera (``sensor_msgs/Image`` on
+  ``/microscope/image_raw``) behind ``RosPair.render``, and the camera's registration file;
 - :mod:`sherlearn.robot.ros.stats`: the command stream's rate and latency figures;
 - :mod:`sherlearn.robot.ros.node`: rospy import, master checks, the address a node binds (loopback
   unless named), a ``roscore`` launcher.
