@@ -56,7 +56,7 @@ class Microscope:
         """The image of the environment's current observation."""
         try:
             if self.step is not None and self.step.frame is not None:
-                img = self.step.frame
+                img = self.step.frame.copy()  # the step's own array: the writer keeps a copy
             elif self.own:
                 img = self._render()
             else:
