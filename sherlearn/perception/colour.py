@@ -17,21 +17,26 @@ Only pixels inside the microscope's round field stop count (a disc inscribed in 
 the square image's corners lie outside the view cone.
 
 A pin is a blob of its vessel's colour much thicker than the vessel line: what survives a box
-erosion of half-size ``erode_px`` (a pin's radius is ~5x a vessel's). The intersection is where
-the dilated masks of at least three colours meet (the tool counting for a hidden fourth).
+erosion of half-size ``erode_px`` (a pin's radius is ~5x a vessel's; 1 px at v1's 9.2 px/mm,
+:meth:`ColourDetector.for_scale`). The intersection is where the dilated masks of at least
+three colours meet (the tool counting for a hidden fourth).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import maximum_filter1d
 
 from sherlearn.errors import ConfigError
 
 COLOURS: tuple[str, ...] = ("red", "green", "blue", "yellow")
 """The vessel colours, in the labels' order (label k + 1 is COLOURS[k])."""
+PIN_RADIUS_MM = 0.4
+"""The phantom's pins' radius (EyeParams.pin_radius_m)."""
 TOOL = len(COLOURS) + 1
 """The label of tool pixels."""
 Image = NDArray[np.uint8]
@@ -92,8 +97,11 @@ def erode(mask: Mask, k: int) -> Mask:
 
 
 def dilate(mask: Mask, k: int) -> Mask:
-    """Box dilation of half-size ``k``."""
-    return np.asarray(box_count(mask, k) > 0)
+    """Box dilation of half-size ``k`` of (..., H, W) masks (separable maximum filters)."""
+    out = mask.view(np.uint8)
+    for axis in (-2, -1):
+        out = maximum_filter1d(out, 2 * k + 1, axis=axis, mode="constant")
+    return out.view(np.bool_)
 
 
 @dataclass(frozen=True)
@@ -125,6 +133,17 @@ class ColourDetector:
         self.erode_px, self.meet_px, self.min_pin_px = erode_px, meet_px, min_pin_px
         self.th = thresholds or ColourThresholds()
         self._stops: dict[tuple[int, int], Mask] = {}
+
+    @classmethod
+    def for_scale(cls, px_per_mm: float, pin_radius_mm: float = PIN_RADIUS_MM,
+                  thresholds: ColourThresholds | None = None) -> ColourDetector:
+        """A detector sized for an image scale: the erosion about 40 % of a pin's radius (at
+        least 1 px; a vessel line 1-2 px wide never survives it), a pin's core at least 40 %
+        of what survives of the whole disc, the vessels meeting within 0.5 mm."""
+        r = pin_radius_mm * px_per_mm
+        k = max(1, int(0.4 * r))
+        return cls(k, max(1, round(0.5 * px_per_mm)),
+                   max(3, int(0.4 * math.pi * max(r - k, 1.0) ** 2)), thresholds)
 
     def labels(self, image: Image) -> Labels:
         """(H, W) uint8: 0 background, k + 1 vessel colour COLOURS[k], TOOL the tools.
@@ -182,7 +201,7 @@ class ColourDetector:
             u0, v0 = (max(0, min(int(near[i]) - window_px, n - 1)) for i, n in ((0, w), (1, h)))
             labels = labels[v0:v0 + 2 * window_px + 1, u0:u0 + 2 * window_px + 1]
         classes = labels[None] == np.arange(1, TOOL + 1, dtype=np.uint8)[:, None, None]
-        present = box_count(classes, self.meet_px) > 0
+        present = dilate(classes, self.meet_px)
         colours = present[:-1].sum(axis=0)
         score = np.minimum(colours + present[-1], len(COLOURS))
         score[colours < 3] = 0

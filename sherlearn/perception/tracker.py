@@ -19,6 +19,7 @@ Output: the 10 numbers of :data:`sherlearn.features.VISION_NAMES`, float32.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,9 +98,10 @@ class TaskTracker:
             raise ConfigError(f"tracker px_per_mm must be positive; got {px_per_mm}")
         self.px_per_mm = float(px_per_mm)
         self.config = config or TrackerConfig()
-        self.detector = detector or ColourDetector()
+        self.detector = detector or ColourDetector.for_scale(px_per_mm)
         self.state = TrackerState()
         self.last_trunk: Trunk | None = None
+        self.last_update_ms = math.nan  # the last update's cost (benchmarks/perception.py)
 
     def reset(self, order: tuple[str, ...] | list[str]) -> None:
         """A new trial with this vessel order."""
@@ -118,6 +120,7 @@ class TaskTracker:
         """One frame and the tip's image position (u, v) [px] -> the vision vector."""
         if not self.state.order:
             raise ConfigError("the task tracker needs reset(order) before its first frame")
+        t0 = time.perf_counter()
         labels = self.detector.labels(image)
         st = self.state
         hit = self.detector.intersection(labels, st.intersection)
@@ -131,7 +134,9 @@ class TaskTracker:
             self._see_pin(self.detector.pin(labels, st.order[st.vessel]))
         self._advance(tip)
         self._aim(labels, tip)
-        return self._vector(tip, labels.shape)
+        out = self._vector(tip, labels.shape)
+        self.last_update_ms = (time.perf_counter() - t0) * 1e3
+        return out
 
     def _px(self, mm: float) -> float:
         return mm * self.px_per_mm

@@ -82,7 +82,10 @@ class PixelGraph:
     def __init__(self, vessel: NDArray[np.bool_], tool: NDArray[np.bool_]) -> None:
         self.shape = vessel.shape
         h, w = vessel.shape
-        passable = vessel | (tool & dilate(vessel, TOOL_REACH_PX))
+        passable = vessel.copy()
+        box = _box_of(vessel, TOOL_REACH_PX)
+        if box is not None:
+            passable[box] |= tool[box] & dilate(vessel[box], TOOL_REACH_PX)
         flat = np.flatnonzero(passable)
         n = self.n = len(flat)
         vs, us = np.divmod(flat, w)
@@ -124,6 +127,15 @@ class PixelGraph:
         h, w = self.shape
         r = np.hypot(self.uv[:, 0] - 0.5 * w, self.uv[:, 1] - 0.5 * h)
         return np.asarray(r >= radius_px - BORDER_PX)
+
+
+def _box_of(mask: NDArray[np.bool_], pad: int) -> tuple[slice, slice] | None:
+    """The slices of ``mask``'s bounding box grown by ``pad`` (None when empty)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return None
+    return (slice(max(0, int(rows[0]) - pad), int(rows[-1]) + pad + 1),
+            slice(max(0, int(cols[0]) - pad), int(cols[-1]) + pad + 1))
 
 
 def trunk(graph: PixelGraph, start: Array, pin: Array | None) -> Trunk | None:
