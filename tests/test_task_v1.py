@@ -223,3 +223,19 @@ def test_import_sherlearn_registers_v1_by_name() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_a_seeds_image_does_not_depend_on_the_episodes_before_it() -> None:
+    """The fundus disc is sized per layout from the scene's own size (it once only grew, so
+    seed 11 after seed 3 rendered differently from a fresh seed 11)."""
+    from sherlearn.env.factory import make_env
+
+    def frame(seeds: list[int]) -> np.ndarray:
+        env = make_env(version="v1", vision=False, render_mode="rgb_array", width=96, height=96)
+        for s in seeds:
+            env.reset(seed=s)
+        img = np.asarray(env.render())
+        env.close()
+        return img
+
+    assert np.array_equal(frame([3, 11]), frame([11]))

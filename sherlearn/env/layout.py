@@ -313,6 +313,7 @@ class SceneLayout:
                       for v in VESSELS}
         self.intersection = m.site("intersection").id
         self.fundus = m.geom("fundus").id
+        self._fundus_radius = float(m.geom_size[self.fundus, 0])  # the scene's own
         capsules = [g for g in range(m.ngeom) if m.geom_bodyid[g] == eye
                     and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
         self.capsules: dict[str, list[int]] = {}
@@ -352,6 +353,8 @@ class SceneLayout:
             for g in caps[len(segs):]:  # spare capsules of a bigger scene: out of sight
                 self._capsule(g, trunk[-1] * s, trunk[-1] * s)
         reach = max(float(np.hypot(p[:, 0], p[:, 1]).max()) for p in layout.trunks.values())
-        m.geom_size[self.fundus, 0] = max(float(m.geom_size[self.fundus, 0]), reach + 0.0008)
+        # from the scene's own size, not the last layout's: a seed's image never depends on the
+        # episodes before it
+        m.geom_size[self.fundus, 0] = max(self._fundus_radius, reach + 0.0008)
         if data is not None:
             mujoco.mj_forward(m, data)
