@@ -1,7 +1,9 @@
 """The microscope vision step's cost and accuracy on v1 expert episodes.
 
 Per frame: the render (``backend.render("microscope", H, W)``), the detector (labels, the
-current pin, the intersection) and the whole tracker update, in ms (median and p90). Accuracy
+current pin, the intersection) and the whole tracker update (detector included), in ms (median
+and p90; wall time and this thread's CPU time, with the load average: on a shared 2-core box
+the wall time measures the neighbours). Accuracy
 against the simulator's truth (MuJoCo's segmentation render and the sites' projections through
 the camera model): pin centres (unoccluded pins wholly inside the field), the intersection, the
 vessel pixels' precision and recall; and the tracker's agreement with the privileged waypoint
@@ -13,6 +15,7 @@ vessel pixels' precision and recall; and the tracker's agreement with the privil
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from typing import Any
 
@@ -91,17 +94,19 @@ def episode(seed: int, stats: dict[str, list[float]]) -> None:
         obs, _, term, trunc, info = env.step(pol(obs))
         if t % vs.every:
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         frame = env.backend.render("microscope", vs.config.height, vs.config.width)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         labels = det.labels(frame)
         det.intersection(labels, vs.tracker.state.intersection)
         det.pin(labels, vs.tracker.state.order[min(vs.tracker.state.vessel, 3)])
-        t2 = time.perf_counter()
-        tracker_ms = vs.tracker.last_update_ms
+        t2, c2 = time.perf_counter(), time.thread_time()
         stats["render"].append((t1 - t0) * 1e3)
+        stats["render_cpu"].append((c1 - c0) * 1e3)
         stats["detect"].append((t2 - t1) * 1e3)
-        stats["track"].append(tracker_ms)
+        stats["detect_cpu"].append((c2 - c1) * 1e3)
+        stats["track"].append(vs.tracker.last_update_ms)
+        stats["track_cpu"].append(vs.tracker.last_update_cpu_ms)
         if t % (vs.every * 10) == 0:
             stats["pin_px"] += pin_errors(env, seg, labels)
             uv = truth_uv(env, env.backend.data.site_xpos[env.backend.intersection_site])
@@ -125,10 +130,13 @@ def episode(seed: int, stats: dict[str, list[float]]) -> None:
 
 
 def report(stats: dict[str, list[float]], px_per_mm: float) -> None:
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (wall time suffers "
+          "from the load; CPU time = this thread's)")
     for key in ("render", "detect", "track"):
-        a = np.asarray(stats[key])
-        print(f"{key:7s} ms per frame: median {np.median(a):.2f}  p90 {np.percentile(a, 90):.2f}"
-              f"  (n={len(a)})")
+        a, c = np.asarray(stats[key]), np.asarray(stats[key + "_cpu"])
+        print(f"{key:7s} ms per frame: wall median {np.median(a):.2f} p90 "
+              f"{np.percentile(a, 90):.2f}; CPU median {np.median(c):.2f} p90 "
+              f"{np.percentile(c, 90):.2f}  (n={len(a)})")
     pins = np.asarray(stats["pin_px"])
     ok = pins[np.isfinite(pins)]
     print(f"pin centre error: median {np.median(ok):.2f} px ({np.median(ok) / px_per_mm:.3f} mm),"
@@ -148,7 +156,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     args = ap.parse_args()
-    keys = ("render", "detect", "track", "pin_px", "inter_px", "vessel", "agree", "success",
+    keys = ("render", "detect", "track", "render_cpu", "detect_cpu", "track_cpu", "pin_px", "inter_px", "vessel", "agree", "success",
             "done")
     stats: dict[str, list[float]] = {k: [] for k in keys}
     for seed in args.seeds:

@@ -133,7 +133,7 @@ class VisionStep:
         self.frame: NDArray[np.uint8] | None = None
         self.frame_time_s = math.nan
         self._ticks = 0
-        self._out = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
+        self._out: NDArray[np.float32] = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
 
     @property
     def output(self) -> NDArray[np.float32]:

@@ -85,7 +85,8 @@ class PinholeCamera:
     def to_camera(self, points_s: Array) -> Array:
         """(..., 3) points in {S} -> the camera frame [m]."""
         r = np.asarray(self.rot_s_cam)
-        return (np.asarray(points_s, dtype=float) - np.asarray(self.pos_s_cam)) @ r
+        out: Array = (np.asarray(points_s, dtype=float) - np.asarray(self.pos_s_cam)) @ r
+        return out
 
     def project(self, points_s: Array) -> Array:
         """(..., 3) points in {S} -> (..., 2) image positions (u, v) [px]; NaN behind the

@@ -75,7 +75,7 @@ def field_stop(height: int, width: int) -> Mask:
     """The microscope's round field: pixels whose centre lies inside the inscribed disc."""
     v, u = np.mgrid[0:height, 0:width]
     r = 0.5 * min(height, width)
-    return ((u + 0.5 - 0.5 * width) ** 2 + (v + 0.5 - 0.5 * height) ** 2) <= r * r
+    return np.asarray(((u + 0.5 - 0.5 * width) ** 2 + (v + 0.5 - 0.5 * height) ** 2) <= r * r)
 
 
 def box_count(masks: NDArray[np.bool_], k: int) -> NDArray[np.int32]:
@@ -203,8 +203,11 @@ class ColourDetector:
         classes = labels[None] == np.arange(1, TOOL + 1, dtype=np.uint8)[:, None, None]
         present = dilate(classes, self.meet_px)
         colours = present[:-1].sum(axis=0)
-        score = np.minimum(colours + present[-1], len(COLOURS))
-        score[colours < 3] = 0
+        if colours.max(initial=0) >= len(COLOURS):  # all four seen meeting: the tool not needed
+            score = colours
+        else:
+            score = np.minimum(colours + present[-1], len(COLOURS))
+            score[colours < 3] = 0
         best = int(score.max()) if score.size else 0
         if best < 3:
             return None

@@ -46,7 +46,7 @@ class TrackerConfig:
     apart), moves away again (the tool turned back), or at once within ``press_mm``. The
     expert touches at 0.39-0.58 mm in the image (6 seeds, 24 touches) and turns back."""
     press_mm: float = 0.35
-    retreat_mm: float = 0.05
+    retreat_mm: float = 0.15
     """Moving away by this from the closest approach counts as turning back."""
     turn_back_mm: float = 1.0
     """Heading out, the tip back towards the intersection by this from its farthest point (in
@@ -101,7 +101,8 @@ class TaskTracker:
         self.detector = detector or ColourDetector.for_scale(px_per_mm)
         self.state = TrackerState()
         self.last_trunk: Trunk | None = None
-        self.last_update_ms = math.nan  # the last update's cost (benchmarks/perception.py)
+        self.last_update_ms = math.nan  # the last update's cost, wall and CPU (benchmarks)
+        self.last_update_cpu_ms = math.nan
 
     def reset(self, order: tuple[str, ...] | list[str]) -> None:
         """A new trial with this vessel order."""
@@ -120,7 +121,7 @@ class TaskTracker:
         """One frame and the tip's image position (u, v) [px] -> the vision vector."""
         if not self.state.order:
             raise ConfigError("the task tracker needs reset(order) before its first frame")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         labels = self.detector.labels(image)
         st = self.state
         hit = self.detector.intersection(labels, st.intersection)
@@ -136,6 +137,7 @@ class TaskTracker:
         self._aim(labels, tip)
         out = self._vector(tip, labels.shape)
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
+        self.last_update_cpu_ms = (time.thread_time() - c0) * 1e3
         return out
 
     def _px(self, mm: float) -> float:
