@@ -3,14 +3,20 @@ lerobot's own decoder, into a uint8 array whose row k is row k of the
 :class:`~sherlearn.train.data.Columns` they are trained with.
 
     Columns (rows, episode bounds, fps after --fps) -> (episode, frame_index, timestamp) per row
-    --lerobot.datasets.video_utils.decode_video_frames (the dataset's backend and tolerance,
-    one episode at a time, in blocks)--> uint8 (N, 3, H, W)
+    --lerobot.datasets.video_utils.decode_video_frames (pyav, the dataset's tolerance, one
+    episode at a time, in blocks of 512, torch on one thread)--> uint8 (N, 3, H, W)
 
 Only the rows that are trained on are decoded (after ``--fps``), so memory is
 ``N x 3 x H x W`` bytes per camera: 27.6 kB a frame at 96x96, i.e. 50 episodes of 80 s at
 25 fps (100,000 frames) hold 2.8 GB, and at the 100 Hz control rate four times that; train an
 image policy at the camera's rate (``--fps 25``). The statistics are lerobot's (``meta.stats``:
 per channel, of frames scaled to [0, 1]), never recomputed.
+
+Speed (128x128 AV1, 512 frames of one episode, 2 shared CPUs at load ~11): lerobot's pyav path
+0.23 s and its torchcodec path 0.89 s with torch on one thread, but 24 s and 5.9 s with torch's
+two threads (its per-frame ``permute().contiguous()`` copy stalls on a busy machine); so the
+decoding runs on one torch thread and through pyav (the same pixels as the dataset's own
+torchcodec reads: tests/test_image_policy.py).
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from numpy.typing import NDArray
 from sherlearn.errors import DatasetError
 from sherlearn.train.data import Columns, open_dataset
 
-BLOCK = 512  # timestamps per decode call: bounds the decoder's temporary float tensors
+BLOCK = 512  # timestamps per decode call: bounds the decoder's temporary tensors
+BACKEND = "pyav"  # lerobot's sequential decoder: the fastest here (see above)
 
 
 @dataclass
@@ -74,11 +81,10 @@ def _decode_episode(ds: Any, key: str, episode: int, stamps: NDArray[np.float64]
     ep = ds.meta.episodes[int(episode)]
     start = float(ep[f"videos/{key}/from_timestamp"])
     path = ds.root / ds.meta.get_video_file_path(int(episode), key)
-    backend = getattr(ds, "_video_backend", None)
     parts = []
     for lo in range(0, stamps.size, BLOCK):
         query = [start + float(t) for t in stamps[lo:lo + BLOCK]]
-        out = decode_video_frames(path, query, ds.tolerance_s, backend, return_uint8=True)
+        out = decode_video_frames(path, query, ds.tolerance_s, BACKEND, return_uint8=True)
         parts.append(np.asarray(out.numpy(), dtype=np.uint8))
     return np.concatenate(parts) if parts else np.zeros((0, 3, 1, 1), np.uint8)
 
@@ -107,17 +113,28 @@ def load_frames(cols: Columns, keys: tuple[str, ...] | None = None) -> Frames:
             raise DatasetError(f"dataset {cols.root}: {k} is not a video feature (have "
                                f"{list(cols.image_keys)}); record with `sherlearn record --video`")
     episodes, stamps = row_timestamps(ds, cols)
-    arrays: dict[str, NDArray[np.uint8]] = {}
-    for k in keys:
-        h, w, c = (int(s) for s in feats[k]["shape"])
-        out = np.empty((cols.num_frames, c, h, w), dtype=np.uint8)
-        for e in np.unique(episodes):
-            rows = np.flatnonzero(episodes == e)
-            try:
-                out[rows] = _decode_episode(ds, k, int(e), stamps[rows])
-            except Exception as err:  # noqa: BLE001 - lerobot's decoders raise many kinds
-                raise DatasetError(f"dataset {cols.root}: cannot decode {k} of episode {e} "
-                                   f"({type(err).__name__}: {(str(err).splitlines() or [""])[0][:160]})"
-                                   ) from None
-        arrays[k] = out
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        arrays = {k: _decode_key(ds, cols, k, episodes, stamps) for k in keys}
+    finally:
+        torch.set_num_threads(threads)
     return Frames(arrays, {k: _camera_stats(ds, k) for k in keys})
+
+
+def _decode_key(ds: Any, cols: Columns, k: str, episodes: NDArray[np.int64],
+                stamps: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """Camera ``k`` at every row of ``cols``, episode by episode."""
+    h, w, c = (int(s) for s in ds.meta.features[k]["shape"])
+    out = np.empty((cols.num_frames, c, h, w), dtype=np.uint8)
+    for e in np.unique(episodes):
+        rows = np.flatnonzero(episodes == e)
+        try:
+            out[rows] = _decode_episode(ds, k, int(e), stamps[rows])
+        except Exception as err:  # noqa: BLE001 - lerobot's decoders raise many kinds
+            first = (str(err).splitlines() or [""])[0][:160]
+            raise DatasetError(f"dataset {cols.root}: cannot decode {k} of episode {e} "
+                               f"({type(err).__name__}: {first})") from None
+    return out
