@@ -236,3 +236,13 @@ def test_without_vision_warns_once_and_trains(data: dict[str, Path], tmp_path: P
     obs = _obs(vision=False)
     assert np.array_equal(_act(policy, obs), _act(policy, _perturbed(obs, "observation.state",
                                                                      PRIV)))
+
+
+def test_a_vision_checkpoint_turns_the_vision_step_on(ckpts: dict[str, Path]) -> None:
+    """On the real pair the world's default is no vision step; a checkpoint reading
+    observation.vision turns it on there (eval, record: agents.builtin.needs_vision)."""
+    from sherlearn.agents.builtin import CheckpointConfig, needs_vision
+
+    assert needs_vision(CheckpointConfig(str(ckpts["bc"])))
+    assert needs_vision(CheckpointConfig(str(ckpts["act"])))
+    assert not needs_vision(CheckpointConfig(str(ckpts["bc_plain_priv"])))

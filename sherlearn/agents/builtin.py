@@ -195,6 +195,16 @@ def check_deployable(agent: AgentConfig, robot: str) -> None:
         check(agent.path, robot)
 
 
+def needs_vision(agent: AgentConfig) -> bool:
+    """A checkpoint agent that reads ``observation.vision``: its environment runs the vision
+    step whatever the world's default (the real pair: from its camera topic)."""
+    if not isinstance(agent, CheckpointConfig):
+        return False
+    from sherlearn.policies.inputs import reads_vision
+
+    return reads_vision(agent.path)
+
+
 @AgentConfig.register_subclass("checkpoint")
 @dataclass(frozen=True)
 class CheckpointConfig(AgentConfig):

@@ -70,15 +70,16 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError("--version v1 is a simulated world; drop it with --robot ros")
 
 
-def _run_jobs(args: argparse.Namespace, jobs: list[Any]) -> list[Any]:
+def _run_jobs(args: argparse.Namespace, jobs: list[Any], agent: Any) -> list[Any]:
     from sherlearn import evaluate as ev
+    from sherlearn.agents.builtin import needs_vision
 
     if args.robot != "ros":
         return ev.run_jobs(jobs, args.workers)
     from sherlearn.env.factory import make_env
 
     env = make_env(robot="ros", safety=args.safety, time_limit_s=args.time_limit_s,
-                   master_uri=args.master_uri)
+                   master_uri=args.master_uri, vision=needs_vision(agent) or None)
     try:
         return ev.run_jobs(jobs, env=env)  # one real pair, one rospy node per process
     finally:
@@ -121,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
                         time_limit_s=args.time_limit_s, keep_frames=args.record is not None,
                         video_dir=args.output / "videos" if args.render else None,
                         condition=condition, version=args.version)
-    results = _run_jobs(args, jobs)
+    results = _run_jobs(args, jobs, agent)
     summary = ev.write_eval_output(args.output, results, condition,
                                    extra={"seed": args.seed, "time_limit_s": args.time_limit_s})
     if not args.no_figures:

@@ -155,17 +155,19 @@ def _who(args: argparse.Namespace) -> Who:
                ("--operator", f"--agent {args.operator}"))
 
 
-def _robot_env(args: argparse.Namespace) -> Any:
-    """The real pair for --robot ros; None: record_session makes the simulated one."""
+def _robot_env(args: argparse.Namespace, agent: Any) -> Any:
+    """The real pair for --robot ros (its vision step on when the agent is a checkpoint that
+    reads observation.vision); None: record_session makes the simulated one."""
     if args.robot != "ros":
         return None
+    from sherlearn.agents.builtin import needs_vision
     from sherlearn.env.factory import make_env
     from sherlearn.errors import ConfigError
 
     if args.video:
         raise ConfigError("--video needs the simulated pair; drop --video with --robot ros")
     return make_env(robot="ros", safety=args.safety, time_limit_s=args.episode_time_s,
-                    master_uri=args.master_uri)
+                    master_uri=args.master_uri, vision=needs_vision(agent) or None)
 
 
 def _default_fps(args: argparse.Namespace) -> int:
@@ -204,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     cfg.stride(CONTROL_RATE_HZ)  # --fps must divide the control rate: refuse it
     if cfg.log and cfg.log_path is None:
         check_writable(cfg.default_log_path(), "--log (default beside --root)")
-    env = _robot_env(args)
+    env = _robot_env(args, who.agent)
     try:
         agent = make_agent(who.agent, seed=cfg.seed,
                            control_dt_s=CONTROL_DT_S if env is None else env.control_dt_s,

@@ -125,6 +125,14 @@ def check_deployable(policy_or_config: Any, robot: str, path: Any = None) -> Non
                       "retrain without --privileged to run it on the real pair")
 
 
+def reads_vision(folder: str | Path) -> bool:
+    """Whether the checkpoint in ``folder`` reads ``observation.vision`` (so the environment
+    must run its vision step, on the real pair too)."""
+    config, _ = _folder_config(Path(folder))
+    sel = selection_of(config or {})
+    return sel is not None and VISION_KEY in sel.keys
+
+
 def _folder_config(folder: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """A checkpoint folder's config, read without loading weights (lerobot-train's own
     folders: no selection, the whole observation.state)."""
