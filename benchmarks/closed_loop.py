@@ -101,15 +101,19 @@ class Aloha:
 
 def _worlds() -> list[tuple[str, Any, Any]]:
     """(label, env, policy) per world: v0 with the scripted surgeon (the v0 demonstrator),
-    v1 (surgical port and orbit, generated layouts, the view rule) with the scripted expert."""
+    v1 (surgical port and orbit, generated layouts, the view rule) with the scripted expert,
+    without and with its microscope vision step (the peer comparison is without: gym-aloha's
+    physics-only env renders nothing)."""
     from sherlearn.agents import make_agent, parse_agent
     from sherlearn.env.factory import make_env
     from sherlearn.teleop.scripted import ScriptedSurgeon
 
     v0 = make_env()
-    v1 = make_env(version="v1")
+    v1 = make_env(version="v1", vision=False)  # physics, safety, task: as gym-aloha's peer
+    v1_vision = make_env(version="v1")  # + the microscope vision step (render, detect, track)
     expert = make_agent(parse_agent("expert"), seed=0, control_dt_s=v1.control_dt_s)
-    return [("v0", v0, ScriptedSurgeon()), ("v1", v1, expert)]
+    return [("v0", v0, ScriptedSurgeon()), ("v1", v1, expert),
+            ("v1+vision", v1_vision, expert)]
 
 
 def in_turns(episodes: int = 3, chunk_s: float = 1.0
@@ -200,9 +204,11 @@ def main() -> int:
                        "gym-aloha insertion"))
         print(line(f"{world} real-time factor vs target", rtf, 100.0, "x",
                    "DESIGN.md target 100x"))
-    (r0, _), (r1, _) = rates["v0"], rates["v1"]
+    (r0, _), (r1, _), (rv, _) = rates["v0"], rates["v1"], rates["v1+vision"]
     print(f"cost of v1 (surgical port, layouts, view rule) beside v0: "
           f"{1e6 * (1 / r1 - 1 / r0):+.0f} us per tick ({100 * (r0 / r1 - 1):+.0f} %)")
+    print(f"cost of v1's vision step (25 Hz microscope frame, detector, tracker) beside v1: "
+          f"{1e6 * (1 / rv - 1 / r1):+.0f} us per tick ({100 * (r1 / rv - 1):+.0f} %)")
     from safety_latency import record_inputs, time_layer
 
     safety_s = float(np.mean(time_layer(record_inputs(), repeats=2)))
