@@ -19,7 +19,8 @@ Session logs and the rest:
   :mod:`sherlearn.record.mcap_read`: its reader; :mod:`sherlearn.record.mcap_schemas`: its
   schemas; :mod:`sherlearn.record.foxglove_msgs`: Foxglove's message schemas.
 - :mod:`sherlearn.record.session`: the record loop behind ``sherlearn record`` (its agent comes
-  from the caller: ``sherlearn.agents``).
+  from the caller: ``sherlearn.agents``); :mod:`sherlearn.record.config`: what it records;
+  :mod:`sherlearn.record.microscope`: the ``--video`` images (the vision step's frames).
 - :mod:`sherlearn.record.convert`: MCAP log -> LeRobot dataset (``sherlearn convert``).
 - :mod:`sherlearn.record.view`: ``sherlearn view``.
 
