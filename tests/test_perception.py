@@ -219,3 +219,31 @@ def test_vision_needs_a_camera_and_an_order():
         step.reset(("red", "green", "blue", "yellow"), obs)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="vessel order"):
         TaskTracker(9.0).reset(("purple",))
+
+
+def test_with_a_tip_force_sensor_only_a_contact_at_the_pin_counts_as_the_touch():
+    """A learned policy that wavers near a pin or turns back before it fooled the image-only
+    rules (closest approach, turn-back) into the next vessel; with the FBG tip force the touch
+    needs a contact (>= contact_n) at the pin, or out along the vessel for a pin never seen."""
+    tr = TaskTracker(9.0)
+    tr.reset(("red", "green", "blue", "yellow"))
+    st = tr.state
+    st.started, st.intersection, st.pin = True, np.array([10.0, 10.0]), np.array([60.0, 10.0])
+    for u in (50.0, 57.0, 59.5, 55.0, 40.0, 20.0):  # up to the pin and back, no contact
+        tr._advance(np.array([u, 10.0]), 0.8e-3)
+    assert st.to_pin and st.vessel == 0
+    tr._advance(np.array([59.0, 10.0]), 5e-3)  # a press at the pin
+    assert not st.to_pin
+    tr.reset(("red", "green", "blue", "yellow"))  # the image-only rules, without the sensor
+    st = tr.state
+    st.started, st.intersection, st.pin = True, np.array([10.0, 10.0]), np.array([60.0, 10.0])
+    for u in (50.0, 57.0, 40.0, 20.0):
+        tr._advance(np.array([u, 10.0]))
+    assert not st.to_pin  # turned back 1 mm after 2 mm out: counted as touched
+    tr.reset(("red", "green", "blue", "yellow"))  # a pin never seen (under the shaft)
+    st = tr.state
+    st.started, st.intersection = True, np.array([10.0, 10.0])
+    tr._advance(np.array([14.0, 10.0]), 5e-3)  # a contact near the intersection: not the pin
+    assert st.to_pin
+    tr._advance(np.array([40.0, 10.0]), 5e-3)
+    assert not st.to_pin

@@ -133,6 +133,7 @@ class VisionStep:
         self.frame: NDArray[np.uint8] | None = None
         self.frame_time_s = math.nan
         self._ticks = 0
+        self._peak_tip_n = math.nan  # the right tip force's peak since the last frame [N]
         self._out: NDArray[np.float32] = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
 
     @property
@@ -157,11 +158,14 @@ class VisionStep:
         """A new trial: the tracker reset with the vessel order, a first frame."""
         self.tracker.reset(order)
         self._ticks = 0
+        self._peak_tip_n = _tip_force(obs)
         return self._see(obs)
 
     def tick(self, obs: PairObservation) -> NDArray[np.float32]:
-        """After a control tick: a new frame every ``every`` ticks, else the held output."""
+        """After a control tick: a new frame every ``every`` ticks, else the held output (the
+        right tip force's peak in between goes to the tracker with the next frame)."""
         self._ticks += 1
+        self._peak_tip_n = max(self._peak_tip_n, _tip_force(obs))
         if self._ticks % self.every == 0:
             return self._see(obs)
         return self._out.copy()
@@ -173,5 +177,13 @@ class VisionStep:
     def _see(self, obs: PairObservation) -> NDArray[np.float32]:
         self.frame = self._render()
         self.frame_time_s = float(obs.time_s)
-        self._out = self.tracker.update(self.frame, self.tip_uv(obs))
+        peak, self._peak_tip_n = self._peak_tip_n, _tip_force(obs)
+        self._out = self.tracker.update(self.frame, self.tip_uv(obs),
+                                        peak if math.isfinite(peak) else None)
         return self._out.copy()
+
+
+def _tip_force(obs: PairObservation) -> float:
+    """The right tool's FBG tip-force magnitude [N] (NaN where the reading has none)."""
+    f = np.asarray(getattr(obs.arms["right"], "tip_force", ()), dtype=float)
+    return float(math.sqrt(float(f @ f))) if f.shape == (3,) else math.nan

@@ -60,6 +60,16 @@ class TrackerConfig:
     waypoint); before that no touch counts."""
     home_mm: float = 0.4
     """Back at the intersection within this (the task's reach tolerance is 0.3 mm)."""
+    contact_n: float = 3.0e-3
+    """With a tip-force sensor (the FBG tool's, ``observation.tip_force``): the pin counts as
+    touched when the tip force's peak since the last frame reaches this while the tip is within
+    ``contact_mm`` of the pin in the image, or out along the vessel ``min_out_mm`` from the
+    intersection (a pin the shaft hides). [E] 3 mN: above the FBG's bias (0.5 mN sd per axis)
+    and noise (0.3 mN per update) by ~3 sd of their norm, below the expert's pin presses
+    (4-7 mN). The image-only rules above (closest approach, turn-back) are used only without
+    the sensor: a learned policy that wavers near a pin, or turns back before it, fooled them
+    into the next vessel."""
+    contact_mm: float = 1.0
     pin_hold_fraction: float = 0.5
     """A pin blob smaller than this fraction of its largest sighting is occluded: the last
     estimate is kept."""
@@ -117,8 +127,10 @@ class TaskTracker:
     def done(self) -> bool:
         return self.state.vessel >= len(self.state.order)
 
-    def update(self, image: Image, tip_uv: Array) -> NDArray[np.float32]:
-        """One frame and the tip's image position (u, v) [px] -> the vision vector."""
+    def update(self, image: Image, tip_uv: Array, tip_force_n: float | None = None
+               ) -> NDArray[np.float32]:
+        """One frame, the tip's image position (u, v) [px] and, where the tool has the sensor,
+        the peak tip-force magnitude since the last frame [N] -> the vision vector."""
         if not self.state.order:
             raise ConfigError("the task tracker needs reset(order) before its first frame")
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -133,7 +145,7 @@ class TaskTracker:
         tip = np.asarray(tip_uv, dtype=float)
         if not self.done:
             self._see_pin(self.detector.pin(labels, st.order[st.vessel]))
-        self._advance(tip)
+        self._advance(tip, tip_force_n)
         self._aim(labels, tip)
         out = self._vector(tip, labels.shape)
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
@@ -154,7 +166,7 @@ class TaskTracker:
         elif st.pin_rel is not None and st.intersection is not None:
             st.pin = st.intersection + st.pin_rel  # held, moved with the eye
 
-    def _advance(self, tip: Array) -> None:
+    def _advance(self, tip: Array, tip_force_n: float | None = None) -> None:
         """Phase changes: the pin touched, back home."""
         st = self.state
         if self.done:
@@ -164,6 +176,27 @@ class TaskTracker:
             st.started = st.intersection is not None and float(
                 np.hypot(*(tip - st.intersection))) <= self._px(cfg.start_mm)
             return
+        if tip_force_n is not None and math.isfinite(tip_force_n):
+            if st.to_pin and tip_force_n >= cfg.contact_n and self._at_pin(tip):
+                st.to_pin = False
+        else:
+            self._advance_by_image(tip)
+        self._home(tip)
+
+    def _at_pin(self, tip: Array) -> bool:
+        """Where a tip contact is the pin's: within ``contact_mm`` of it, or (a pin the right
+        shaft hides, never seen) out along the vessel at least ``min_out_mm`` from the
+        intersection, where nothing else is to be touched."""
+        st, cfg = self.state, self.config
+        if st.pin is not None and float(np.hypot(*(tip - st.pin))) <= self._px(cfg.contact_mm):
+            return True
+        return st.intersection is not None and float(
+            np.hypot(*(tip - st.intersection))) >= self._px(cfg.min_out_mm)
+
+    def _advance_by_image(self, tip: Array) -> None:
+        """Without a tip-force sensor: the touch from the image alone (closest approach, or
+        the tool turning back)."""
+        st, cfg = self.state, self.config
         if st.to_pin and st.pin is not None:
             d = float(np.hypot(*(tip - st.pin)))
             if d <= self._px(cfg.touch_mm):
@@ -176,7 +209,11 @@ class TaskTracker:
             if st.farthest >= self._px(cfg.min_out_mm) and (
                     out < st.farthest - self._px(cfg.turn_back_mm)):
                 st.to_pin = False
-        elif not st.to_pin and st.intersection is not None:
+
+    def _home(self, tip: Array) -> None:
+        """Coming back: at the intersection, the next vessel."""
+        st = self.state
+        if not st.to_pin and st.intersection is not None:
             if float(np.hypot(*(tip - st.intersection))) <= self._px(self.config.home_mm):
                 st.vessel += 1
                 st.to_pin, st.pin, st.pin_px, st.end = True, None, 0, None
