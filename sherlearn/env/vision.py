@@ -36,6 +36,8 @@ from sherlearn.robot import PairObservation, RobotBackend
 
 CAMERA = "microscope"
 BASE_BODY = "right/base"
+TARE_TICKS = 50
+"""Ticks of the trial's start over which the tip-force sensor is tared (0.5 s at 100 Hz)."""
 CAMERA_RATE_HZ = 25
 """[E] the vision step's frame rate: a surgical microscope camera's video rate (25-30 fps), and
 the rate lerobot policies here train at, so each policy step sees a fresh frame; the tool moves
@@ -134,6 +136,7 @@ class VisionStep:
         self.frame_time_s = math.nan
         self._ticks = 0
         self._peak_tip_n = math.nan  # the right tip force's peak since the last frame [N]
+        self._tare_sum, self._tare_n = np.zeros(3), 0
         self._out: NDArray[np.float32] = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
 
     @property
@@ -158,14 +161,31 @@ class VisionStep:
         """A new trial: the tracker reset with the vessel order, a first frame."""
         self.tracker.reset(order)
         self._ticks = 0
-        self._peak_tip_n = _tip_force(obs)
+        self._tare_sum, self._tare_n = np.zeros(3), 0
+        self._peak_tip_n = self._tared_tip_force(obs)
         return self._see(obs)
+
+    def _tared_tip_force(self, obs: PairObservation) -> float:
+        """The right tool's FBG tip-force magnitude [N] after the sensor's tare: the mean of
+        its readings over the trial's first :data:`TARE_TICKS` ticks (the tool is outside the eye's
+        contact then; a lab tares its FBG tools the same way), so a bias (0.5 mN sd per axis)
+        is no contact. NaN where the reading has none."""
+        f = np.asarray(getattr(obs.arms["right"], "tip_force", ()), dtype=float)
+        if f.shape != (3,) or not np.isfinite(f).all():
+            return math.nan
+        if self._tare_n < TARE_TICKS:
+            self._tare_sum += f
+            self._tare_n += 1
+        d = f - self._tare_sum / self._tare_n
+        return float(math.sqrt(float(d @ d)))
 
     def tick(self, obs: PairObservation) -> NDArray[np.float32]:
         """After a control tick: a new frame every ``every`` ticks, else the held output (the
         right tip force's peak in between goes to the tracker with the next frame)."""
         self._ticks += 1
-        self._peak_tip_n = max(self._peak_tip_n, _tip_force(obs))
+        f = self._tared_tip_force(obs)
+        if math.isfinite(f):  # NaN: no sensor reading (the image-only rules then)
+            self._peak_tip_n = f if math.isnan(self._peak_tip_n) else max(self._peak_tip_n, f)
         if self._ticks % self.every == 0:
             return self._see(obs)
         return self._out.copy()
@@ -177,13 +197,7 @@ class VisionStep:
     def _see(self, obs: PairObservation) -> NDArray[np.float32]:
         self.frame = self._render()
         self.frame_time_s = float(obs.time_s)
-        peak, self._peak_tip_n = self._peak_tip_n, _tip_force(obs)
+        peak, self._peak_tip_n = self._peak_tip_n, math.nan
         self._out = self.tracker.update(self.frame, self.tip_uv(obs),
                                         peak if math.isfinite(peak) else None)
         return self._out.copy()
-
-
-def _tip_force(obs: PairObservation) -> float:
-    """The right tool's FBG tip-force magnitude [N] (NaN where the reading has none)."""
-    f = np.asarray(getattr(obs.arms["right"], "tip_force", ()), dtype=float)
-    return float(math.sqrt(float(f @ f))) if f.shape == (3,) else math.nan

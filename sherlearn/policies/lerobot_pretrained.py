@@ -98,6 +98,7 @@ def _read_config(folder: Path) -> Any:
     """lerobot's ``PreTrainedConfig`` of ``folder``."""
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     try:
+        import lerobot.policies  # noqa: F401 - registers the policy configs (act, diffusion, ...)
         from lerobot.configs.policies import PreTrainedConfig
     except ImportError as err:
         raise CheckpointError(f"{folder} is a lerobot policy; loading it needs lerobot "
