@@ -72,6 +72,7 @@ def test_lerobot_train_runs_on_a_default_recording_and_sherlearn_evaluates_it(
 
     out = tmp_path / "eval"
     assert main(["eval", "--policy", str(model), "--episodes", "1", "--time-limit-s", "0.3",
+                 "--version", "v1",  # the recording's world (its observation.vision)
                  "--workers", "1", "--no-figures", "--output", str(out)]) == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["episodes"] == 1 and doc["condition"]["safety"] == "barrier"
