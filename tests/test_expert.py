@@ -2,6 +2,7 @@
 (band-limited), loads the sclera like a human (tens of mN, not 3), and turns the eye with the
 left hand (both tools carried with the eye) so that each pin comes into view."""
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -28,7 +29,9 @@ def one(seed: int) -> tuple[bool, float, float, float, float]:
 
 
 def test_expert_succeeds_smoothly_with_human_range_forces() -> None:
-    with ProcessPoolExecutor(2) as pool:
+    # spawn, not fork: earlier tests in this process may hold torch's thread pools and an
+    # EGL context (v1's vision step), which a forked child deadlocks on
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = list(pool.map(one, range(N_TRIALS)))
     assert sum(r[0] for r in results) >= 0.95 * N_TRIALS
     assert min(r[1] for r in results) >= 0.90  # 90 % of the command power under 5 Hz

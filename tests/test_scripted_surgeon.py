@@ -1,5 +1,6 @@
 """The scripted surgeon, the demonstrator for everything downstream, completes the trial."""
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -20,7 +21,9 @@ def one(seed: int) -> tuple[bool, float, float]:
 
 
 def test_scripted_surgeon_completes_95_percent_of_50_seeded_trials() -> None:
-    with ProcessPoolExecutor(2) as pool:
+    # spawn, not fork: earlier tests in this process may hold torch's thread pools and an
+    # EGL context (v1's vision step), which a forked child deadlocks on
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = list(pool.map(one, range(N_TRIALS)))
     ok = sum(r[0] for r in results)
     print(f"scripted surgeon: {ok}/{N_TRIALS} trials, mean time "

@@ -134,8 +134,8 @@ def _pool_context() -> Any:
     spawn, it re-imports a script's ``__main__``, which must then be guarded."""
     import multiprocessing as mp
 
-    if "torch" not in sys.modules:
-        return mp.get_context("fork")
+    if "torch" not in sys.modules and "mujoco.egl" not in sys.modules:
+        return mp.get_context("fork")  # (an EGL context, v1's vision step, dies in a fork too)
     ctx = mp.get_context("forkserver")
     preload = ["sherlearn.evaluate", "sherlearn.env.vessel_env", "sherlearn.robot.runner", "torch"]
     preload += [m for m in ("sherlearn.policies.loader",) if m in sys.modules]
