@@ -173,9 +173,13 @@ def _robot_env(args: argparse.Namespace, agent: Any) -> Any:
 def _default_fps(args: argparse.Namespace) -> int:
     """--fps unless given: the resumed dataset's, else 25 with --video, else the control rate."""
     if args.resume:
+        from sherlearn.errors import DatasetError
         from sherlearn.record.sidecar import read_info
 
-        return int(read_info(args.root)["fps"])
+        try:
+            return int(read_info(args.root)["fps"])
+        except (DatasetError, TypeError, ValueError):
+            pass  # a damaged dataset: the resume's own integrity check says what and how to repair
     return VIDEO_FPS if args.video else CONTROL_RATE_HZ
 
 

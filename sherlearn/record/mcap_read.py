@@ -118,7 +118,7 @@ def _open_messages(path: Path, fh: BinaryIO, salvage: bool
 
     try:
         if not salvage:
-            reader = SeekingReader(fh)
+            reader = SeekingReader(fh, validate_crcs=True)  # a flipped byte is no message
             if reader.get_summary() is None:
                 raise DatasetError(f"{path} is truncated (no summary/footer: the session did "
                                    "not end cleanly); pass --salvage to convert what it holds")
