@@ -29,9 +29,12 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 SHERLEARN = [sys.executable, "-m", "sherlearn"]
-BUDGETS = {"bc": ["--steps", "5000"], "act": ["--steps", "12000"],
-           "diffusion": ["--steps", "12000"]}
-"""Optimizer steps per kind: each fits in 30 minutes on one core of this 2-core machine."""
+BUDGETS = {"bc": ["--steps", "5000"],
+           "act": ["--fps", "25", "--steps", "8000"],
+           "diffusion": ["--fps", "25", "--steps", "4000"]}
+"""Per kind: optimizer steps (each fits in 30 minutes on one core of this 2-core machine) and
+the rate it trains and acts at (ACT, diffusion: 25 fps, the microscope camera's rate; BC: the
+100 Hz control rate)."""
 
 
 def _run(cmd: list[str], log: Path) -> float:
@@ -46,23 +49,53 @@ def _run(cmd: list[str], log: Path) -> float:
     return time.perf_counter() - t0
 
 
+def _record_cmd(args: argparse.Namespace, root: Path, seed: int, episodes: int) -> list[str]:
+    return [*SHERLEARN, "record", "--version", "v1", "--agent", args.agent, "--episodes",
+            str(episodes), "--seed", str(seed), "--root", str(root), "--no-keyboard",
+            "--no-progress", "--no-log", *(["--video"] if args.video else [])]
+
+
 def record(args: argparse.Namespace, out: Path) -> Path:
+    """The demonstrations, seeds 0..N-1: in ``--record-parts`` parallel ``sherlearn record``
+    sessions (seeds split in runs), then merged by lerobot's own ``lerobot-edit-dataset``."""
     root = out / "demos"
     if (root / "meta" / "info.json").is_file() and not args.force:
         return root
-    cmd = [*SHERLEARN, "record", "--version", "v1", "--agent", args.agent, "--episodes",
-           str(args.demos), "--seed", "0", "--root", str(root), "--no-keyboard", "--no-progress",
-           "--no-log", *(["--video"] if args.video else [])]
-    wall = _run(cmd, out / "record.log")
-    (out / "record_wall_s.txt").write_text(f"{wall:.1f}\n")
+    t0 = time.perf_counter()
+    if args.record_parts <= 1:
+        _run(_record_cmd(args, root, 0, args.demos), out / "record.log")
+    else:
+        sizes = [len(range(k, args.demos, args.record_parts)) for k in range(args.record_parts)]
+        seeds = [sum(sizes[:k]) for k in range(args.record_parts)]
+        parts = [out / f"demos_part{k}" for k in range(args.record_parts)]
+        procs = []
+        for part, seed, n in zip(parts, seeds, sizes, strict=True):
+            cmd = _record_cmd(args, part, seed, n)
+            print("$", " ".join(cmd[2:]), "&", flush=True)
+            log = (out / f"record_{part.name}.log").open("w")
+            procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+                                          env={**os.environ, "HF_HUB_OFFLINE": "1"}))
+        if any(p.wait() != 0 for p in procs):
+            sys.exit(f"recording failed: see {out}/record_demos_part*.log")
+        merge(parts, root, out / "merge.log")
+    (out / "record_wall_s.txt").write_text(f"{time.perf_counter() - t0:.1f}\n")
     return root
+
+
+def merge(parts: list[Path], root: Path, log: Path) -> None:
+    """``lerobot-edit-dataset --operation.type merge`` (episode conditions kept)."""
+    edit = str(Path(sys.executable).with_name("lerobot-edit-dataset"))
+    ids = [f"local/{p.name}" for p in parts]
+    _run([edit, "--new_repo_id", "local/demos", "--new_root", str(root), "--operation.type",
+          "merge", "--operation.repo_ids", str(ids), "--operation.roots",
+          str([str(p) for p in parts])], log)
 
 
 def train_cmd(kind: str, demos: Path, out: Path, args: argparse.Namespace) -> list[str]:
     extra = ["--privileged"] if args.privileged else []
     extra += ["--images"] if args.images and kind != "bc" else []
     return [*SHERLEARN, "train", "--policy", kind, "--dataset", str(demos), "--output",
-            str(out / kind), "--force", "--no-progress", "--threads", "1",
+            str(out / kind), "--force", "--threads", "1", "--val-episodes", str(args.val),
             *BUDGETS[kind], *extra, *args.train_args]
 
 
@@ -129,14 +162,18 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--agent", default="expert", help="the demonstrator (default expert)")
-    p.add_argument("--demos", type=int, default=50)
+    p.add_argument("--demos", type=int, default=55)
     p.add_argument("--eval", type=int, default=50)
+    p.add_argument("--val", type=int, default=5, help="demonstrations held out of training "
+                   "for the open-loop error (default 5: train on the rest)")
     p.add_argument("--eval-seed", type=int, default=1000)
     p.add_argument("--kinds", nargs="+", default=["bc", "act", "diffusion"])
     p.add_argument("--privileged", action="store_true")
     p.add_argument("--images", action="store_true")
     p.add_argument("--video", action="store_true")
     p.add_argument("--parallel", action="store_true")
+    p.add_argument("--record-parts", type=int, default=2,
+                   help="parallel recording sessions, merged with lerobot-edit-dataset")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--force", action="store_true")
     p.add_argument("--stage", choices=["all", "record", "train", "eval"], default="all")
