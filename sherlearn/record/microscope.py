@@ -44,7 +44,6 @@ class Microscope:
         step = vision_step(env)
         self.step = step if step is not None and default_size(env) == self.size else None
         self.own = step is not None and self.step is None  # a vision step of another size
-        self._renderer: Any = None
 
     @property
     def source(self) -> str:
@@ -70,16 +69,9 @@ class Microscope:
         return np.ascontiguousarray(img, dtype=np.uint8)
 
     def _render(self) -> NDArray[np.uint8]:
-        import mujoco
-
         sim = getattr(self.env, "unwrapped", self.env).sim
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(sim.model, *self.size)
-        self._renderer.update_scene(sim.data, camera=CAMERA)
-        frame: NDArray[np.uint8] = self._renderer.render()
+        frame: NDArray[np.uint8] = sim.render(CAMERA, *self.size)  # its own renderer per size
         return frame
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Nothing of its own: the simulated pair holds (and closes) its renderers."""

@@ -128,8 +128,7 @@ class SimPair:
         self._truth: Truth | None = None
         self._stamp = 0.0
         self.time_s = 0.0
-        self._renderer: mujoco.Renderer | None = None
-        self._renderer_size = (0, 0)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}  # one per frame size
         self._surgical = self.params.port.model == "surgical"
         arms = [self.arms[a] for a in ARMS]
         self._port_qs = np.array([a.port_q for a in arms], dtype=np.intp)
@@ -332,19 +331,18 @@ class SimPair:
     def render(self, camera: str, height: int, width: int) -> NDArray[np.uint8]:
         """The robot-backend protocol: an image from one of the scene's cameras."""
         key = (height, width)
-        if self._renderer is None or self._renderer_size != key:
-            self.close()
-            self._renderer = mujoco.Renderer(self.model, height, width)
-            self._renderer_size = key
-        self._renderer.update_scene(self.data, camera=camera)
-        frame: NDArray[np.uint8] = self._renderer.render()
+        renderer = self._renderers.get(key)
+        if renderer is None:  # a size of its own (the vision step's, a recorder's, a policy's)
+            renderer = self._renderers[key] = mujoco.Renderer(self.model, height, width)
+        renderer.update_scene(self.data, camera=camera)
+        frame: NDArray[np.uint8] = renderer.render()
         return frame
 
     def close(self) -> None:
-        """Release the offscreen renderer, if one was made."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Release the offscreen renderers, if any were made."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
 
     def truth(self) -> Truth:
         """Ground truth after the last tick (cached until the next one)."""
