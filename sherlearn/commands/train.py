@@ -24,6 +24,7 @@ from sherlearn.commands._args import (
     seed,
 )
 from sherlearn.policies.algorithms import ALGORITHMS
+from sherlearn.policies.inputs import REAL_ROBOT_EXTRAS
 from sherlearn.train.config import (
     RL_KINDS,
     SUPERVISED,
@@ -104,6 +105,12 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
                    "waypoint (target_dx/dy/dz, target_is_pin, trial_progress) included; such a "
                    "policy is refused on --robot ros (default: the state without it, plus "
                    "observation.vision when the dataset has it)")
+    p.add_argument("--add-input", action="append", metavar="KEY", choices=REAL_ROBOT_EXTRAS,
+                   help="bc/act/diffusion: also read this observation feature a real pair has, "
+                   "appended to the model's state (repeatable): observation.joint_velocity (the "
+                   "encoders: the tool's motion, which a smooth demonstrator's command carries "
+                   "over from tick to tick), observation.tip_force, observation.tip_pose, "
+                   "observation.pedal, observation.handle_wrench (default: none)")
     p.add_argument("--val-episodes", type=nonnegative_int, default=None, metavar="N",
                    help="bc/act/diffusion: hold the last N episodes out of training and report "
                    "the open-loop action error per chunk slot on them (OUTPUT/open_loop.json, "
@@ -179,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
         model = ModelOptions(args.chunk, args.n_action_steps, args.images, args.temporal_ensemble)
         res: Any = train_supervised(args.policy, args.dataset, args.output, train_config(args),
                                     model, args.fps, args.resume, not args.no_progress,
-                                    privileged=args.privileged)
+                                    privileged=args.privileged,
+                                    extra_inputs=tuple(args.add_input or ()))
     else:
         from sherlearn.train.rl import train_rl
 

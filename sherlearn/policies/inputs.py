@@ -39,8 +39,18 @@ NO_VISION_WARNING = (
     "--privileged to train on the simulator's waypoint")
 
 
-def select_inputs(specs: Mapping[str, FeatureSpec], privileged: bool = False) -> InputSelection:
-    """The selection for a dataset whose features are ``specs`` (key -> spec with names)."""
+REAL_ROBOT_EXTRAS: tuple[str, ...] = (
+    "observation.joint_velocity", "observation.tip_force", "observation.tip_pose",
+    "observation.pedal", "observation.handle_wrench")
+"""Observation features a real SHER pair also has, which ``train --add-input`` may add to the
+model's state vector (encoders, the FBG tip force, forward kinematics, the pedals, the handle's
+force/torque sensor)."""
+
+
+def select_inputs(specs: Mapping[str, FeatureSpec], privileged: bool = False,
+                  extra: tuple[str, ...] = ()) -> InputSelection:
+    """The selection for a dataset whose features are ``specs`` (key -> spec with names);
+    ``extra``: whole features of :data:`REAL_ROBOT_EXTRAS` appended, in order."""
     names = specs[STATE_KEY].names
     if names is None:
         raise ConfigError(f"{STATE_KEY} has no element names: cannot leave the simulator's "
@@ -50,6 +60,14 @@ def select_inputs(specs: Mapping[str, FeatureSpec], privileged: bool = False) ->
     vision = specs.get(VISION_KEY)
     if vision is not None:
         parts.append((VISION_KEY, tuple(vision.names or ())))
+    for key in extra:
+        if key not in REAL_ROBOT_EXTRAS:
+            raise ConfigError(f"--add-input {key}: not one of {', '.join(REAL_ROBOT_EXTRAS)}")
+        spec = specs.get(key)
+        if spec is None or not spec.names:
+            raise ConfigError(f"--add-input {key}: the dataset has no such feature with element "
+                              "names; record it with this sherlearn, or leave it out")
+        parts.append((key, tuple(spec.names)))
     return InputSelection(tuple(parts), privileged=privileged)
 
 

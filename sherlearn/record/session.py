@@ -112,12 +112,16 @@ class _Session:
             self.result.log_path = cfg.log_path or cfg.default_log_path()
             self.log = _open_log(cfg, env, self.dt, self.result.log_path, self.vision)
         self.in_episode = False
+        self.labeller: Any = None
         self.attempt = -1  # attempts this session (saved, re-recorded or interrupted)
 
     def run(self, agent: Agent) -> None:
         """Attempts until ``cfg.episodes`` are saved or a control stops the session."""
         cfg, controls = self.cfg, self.controls
         before_step = getattr(agent, "before_step", None)
+        # a learner driving while a teacher labels (--agent dagger): the action column is the
+        # teacher's command, the safety.* columns the executed one's (sherlearn.agents.dagger)
+        self.labeller = agent if getattr(agent, "labels_actions", False) else None
         if controls.listening:
             print("keys: right arrow = end episode (save), left arrow = re-record, esc = stop",
                   file=self.out)
@@ -250,6 +254,8 @@ class _Take:
         s, cfg = self.s, self.s.cfg
         self.task = info["task"]
         self.cond = _condition(cfg, self.seed, s.dt, s.env, info)
+        if s.labeller is not None:
+            self.cond["action_labels"] = dict(s.labeller.description)
         s.attempt += 1
         if s.log is not None and s.result.log_path is not None:
             s.log.start_attempt(self.task, self.cond)
@@ -263,6 +269,8 @@ class _Take:
         """One tick: the log (every tick), the dataset (every ``stride``-th), the bar."""
         s, tick = self.s, self.tick
         on_stride = tick % s.stride == 0
+        if s.labeller is not None:
+            frame["action"] = np.asarray(s.labeller.label, dtype=np.float32).copy()
         if s.log:
             s.log.log_tick(frame, tick, self.clock, self.image if on_stride else None)
         self.clock = float(info.get("time_s", self.clock + s.dt))

@@ -50,14 +50,15 @@ def _check_resume(output: Path, kind: str) -> None:
                           f"not {kind!r}")
 
 
-def _columns(dataset: str | Path, fps: int | None, privileged: bool = False) -> Columns:
+def _columns(dataset: str | Path, fps: int | None, privileged: bool = False,
+             extra: tuple[str, ...] = ()) -> Columns:
     """The dataset's columns with the policy's inputs composed (:mod:`sherlearn.policies.inputs`):
     without the simulator's waypoint unless ``privileged``, with observation.vision if present."""
     from sherlearn.policies.inputs import select_inputs
     from sherlearn.policies.specs import VISION_KEY
 
-    cols = load_columns(dataset, (*DEFAULT_INPUTS, ACTION_KEY), optional=(VISION_KEY,))
-    cols = compose_columns(cols, select_inputs(cols.specs, privileged))
+    cols = load_columns(dataset, (*DEFAULT_INPUTS, ACTION_KEY), optional=(VISION_KEY, *extra))
+    cols = compose_columns(cols, select_inputs(cols.specs, privileged, extra))
     if fps:
         if fps > cols.fps or cols.fps % fps:
             raise ConfigError(f"--fps must divide the dataset's {cols.fps} fps, got {fps}")
@@ -93,16 +94,17 @@ def make_learner(kind: str, cols: Columns, model: ModelOptions) -> Any:
 
 def train_supervised(kind: str, dataset: str | Path, output: str | Path, cfg: TrainConfig,
                      model: ModelOptions | None = None, fps: int | None = None,
-                     resume: bool = False, progress: bool = True, privileged: bool = False
-                     ) -> SupervisedReport:
+                     resume: bool = False, progress: bool = True, privileged: bool = False,
+                     extra_inputs: tuple[str, ...] = ()) -> SupervisedReport:
     """``sherlearn train --policy bc|act|diffusion``: ``cfg.steps`` steps on ``dataset``
     (subsampled to ``fps`` if given), the checkpoint in ``output``; ``privileged``: the
-    whole observation.state (the simulator's waypoint) among the inputs."""
+    whole observation.state (the simulator's waypoint) among the inputs; ``extra_inputs``:
+    observation features a real pair also has, appended to the model's state."""
     output = Path(output)
     if resume:
         _check_resume(output, kind)
     seed_everything(cfg.seed)  # the same initial weights in every process
-    cols = _columns(dataset, fps, privileged)
+    cols = _columns(dataset, fps, privileged, tuple(extra_inputs))
     n_val = default_val_episodes(cols.num_episodes) if cfg.val_episodes is None \
         else cfg.val_episodes
     cols, val_eps, val_rows = cols.hold_out(n_val)
