@@ -34,14 +34,16 @@ from deployable import SHERLEARN, _run, merge  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record_round(args: argparse.Namespace, learner: Path, r: int) -> Path:
-    """The learner's rollouts of round ``r``, in ``--parts`` parallel sessions, merged."""
-    root = args.out / f"dagger_{r}"
-    if (root / "meta" / "info.json").is_file():
-        return root
+def record_round(args: argparse.Namespace, learner: Path, r: int) -> list[Path]:
+    """The learner's rollouts of round ``r``, in ``--parts`` parallel sessions (their folders:
+    each round's data is merged from the recorded parts, never from a merged dataset, since
+    lerobot 0.6.1's merge keeps its sources' ``meta/episodes/file_index`` and so cannot read a
+    dataset it merged from per-episode metadata files)."""
+    parts = [args.out / f"dagger_{r}_part{k}" for k in range(args.parts)]
+    if all((p / "meta" / "info.json").is_file() for p in parts):
+        return parts
     first = args.seed_base + (r - 1) * args.per_round
     sizes = [len(range(k, args.per_round, args.parts)) for k in range(args.parts)]
-    parts = [args.out / f"dagger_{r}_part{k}" for k in range(args.parts)]
     procs = []
     for k, (part, n) in enumerate(zip(parts, sizes, strict=True)):
         cmd = [*SHERLEARN, "record", "--version", "v1", "--agent",
@@ -55,11 +57,7 @@ def record_round(args: argparse.Namespace, learner: Path, r: int) -> Path:
                                       env={**os.environ, "HF_HUB_OFFLINE": "1"}))
     if any(p.wait() != 0 for p in procs):
         sys.exit(f"recording failed: see {args.out}/record_dagger_{r}_part*.log")
-    if len(parts) == 1:
-        parts[0].rename(root)
-    else:
-        merge(parts, root, args.out / f"merge_dagger_{r}.log")
-    return root
+    return parts
 
 
 def train(args: argparse.Namespace, data: Path, r: int) -> tuple[Path, float]:
@@ -112,6 +110,9 @@ def row(r: int, data: Path, wall: float, m: dict[str, Any]) -> dict[str, Any]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--demos", type=Path, required=True, help="the expert's demonstrations")
+    p.add_argument("--demos-parts", type=Path, nargs="*", default=[],
+                   help="the recorded parts --demos was merged from (merged again with each "
+                   "round's rollouts; default: --demos itself)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--per-round", type=int, default=20, help="learner rollouts per round")
@@ -135,11 +136,12 @@ def main() -> None:
     policy, wall = train(args, data, 0)
     rows.append(row(0, data, wall, evaluate(args, policy, 0)))
     print(json.dumps(rows[-1]), flush=True)
+    sources = list(args.demos_parts or [args.demos])
     for r in range(1, args.rounds + 1):
-        rollouts = record_round(args, policy, r)
+        sources += record_round(args, policy, r)
         merged = args.out / f"data_{r}"
         if not (merged / "meta" / "info.json").is_file():
-            merge([data, rollouts], merged, args.out / f"merge_data_{r}.log")
+            merge(sources, merged, args.out / f"merge_data_{r}.log")
         data = merged
         policy, wall = train(args, data, r)
         rows.append(row(r, data, wall, evaluate(args, policy, r)))

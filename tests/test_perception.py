@@ -161,8 +161,8 @@ def test_detector_against_segmentation(episode):
 
 def test_tracker_follows_the_trial(episode):
     """On a successful expert trial: every vessel done by the end; each pin's phase change
-    (to_pin 1 -> 0) within 12 frames before to 40 frames after the simulator counts its
-    touch; the target direction within 60 deg of the privileged waypoint's on >= 75 % of
+    (to_pin 1 -> 0) never before the simulator counts its touch (a pin counts only in view)
+    and at most 8 frames (0.32 s) after it; the target direction within 60 deg of the privileged waypoint's on >= 75 % of
     the frames where that waypoint is > 3 px away."""
     rows = episode.rows
     assert episode.info["success"]
@@ -170,7 +170,7 @@ def test_tracker_follows_the_trial(episode):
     flips = list(np.nonzero(np.diff(rows[:, 8]) < 0)[0] + 1)
     assert len(flips) == len(episode.pins_at) == 4
     for flip, touch in zip(flips, episode.pins_at, strict=True):
-        assert touch - 12 <= flip <= touch + 40, (flips, episode.pins_at)
+        assert touch <= flip <= touch + 8, (flips, episode.pins_at)
     want, got = rows[:, 10:12], rows[:, :2]
     far = np.hypot(*want.T) * episode.vision.camera.width > 3.0
     cos = (want * got).sum(axis=1) / (np.hypot(*want.T) * np.hypot(*got.T) + 1e-12)
@@ -247,3 +247,52 @@ def test_with_a_tip_force_sensor_only_a_contact_at_the_pin_counts_as_the_touch()
     assert st.to_pin
     tr._advance(np.array([40.0, 10.0]), 5e-3)
     assert not st.to_pin
+
+
+def test_a_contact_counts_only_with_the_tip_in_the_view():
+    """v1 counts a pin only once it is in view: the tracker counts a contact only with the
+    tip's view angle (its kinematics) ``view_margin_rad`` inside the cone; before this a learned
+    BC pressing a pin 0.3-2.5 deg outside the view was sent on to the next vessel."""
+    half = math.radians(35.0)
+    tr = TaskTracker(9.0, view_half_angle_rad=half)
+    tr.reset(("red", "green", "blue", "yellow"))
+    st = tr.state
+    st.started, st.intersection, st.pin = True, np.array([10.0, 10.0]), np.array([60.0, 10.0])
+    margin = tr.config.view_margin_rad
+    tr.tip_view_angle_rad = half  # at the view's edge: outside by the margin
+    tr._advance(np.array([59.0, 10.0]), 5e-3)
+    assert st.to_pin
+    tr.tip_view_angle_rad = half - margin - 1e-4
+    tr._advance(np.array([59.0, 10.0]), 5e-3)
+    assert not st.to_pin
+    tr.reset(("red", "green", "blue", "yellow"))  # a pin never seen: the same rule
+    st = tr.state
+    st.started, st.intersection = True, np.array([10.0, 10.0])
+    tr.tip_view_angle_rad = half + math.radians(1.0)
+    tr._advance(np.array([40.0, 10.0]), 5e-3)
+    assert st.to_pin
+    tr.tip_view_angle_rad = math.nan  # no angle given: no contact counts
+    tr._advance(np.array([40.0, 10.0]), 5e-3)
+    assert st.to_pin
+    no_view = TaskTracker(9.0)  # no view rule (v0): as before
+    no_view.reset(("red",))
+    no_view.state.started, no_view.state.intersection = True, np.array([10.0, 10.0])
+    no_view._advance(np.array([40.0, 10.0]), 5e-3)
+    assert not no_view.state.to_pin
+
+
+def test_the_vision_step_s_tip_view_angle_is_the_trial_s():
+    """The vision step's tip angle (kinematics in {S}, the camera's registration) equals the
+    trial's own view angle of the tip's world position (sherlearn.env.layout.polar_angle)."""
+    from sherlearn.env.layout import polar_angle
+
+    env = make_env(version="v1")
+    obs, _ = env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        obs, *_ = env.step(rng.uniform(-1, 1, 12).astype(np.float32) * 2e-3)
+    pair = env.backend.observe()
+    want = polar_angle(env.backend.truth().tip_world["right"])
+    assert env.vision.tip_view_angle(pair) == pytest.approx(want, abs=1e-6)
+    assert env.vision.tracker.view_half_angle_rad == pytest.approx(math.radians(35.0))
+    env.close()

@@ -176,7 +176,8 @@ def make_vision(config: EnvConfig, backend: RobotBackend) -> VisionStep:
     else:
         camera, eye_s = scene_camera(vc.width, vc.height, eye, LayoutConfig().view_half_angle_rad)
         camera = getattr(backend, "camera_model", None) or camera
-    return VisionStep(backend, camera, eye_s, vc, eye)
+    view = LayoutConfig().view_half_angle_rad if config.version == "v1" else None
+    return VisionStep(backend, camera, eye_s, vc, eye, view)
 
 
 def gym_entry(**kwargs: Any) -> VesselFollowingEnv:

@@ -120,22 +120,32 @@ class VisionStep:
     Args:
         backend: the robot pair; ``render("microscope", H, W)`` gives its frames.
         camera: the microscope's registration to the right base {S}; ``eye_centre_s``: the
-            eye centre in {S} [m] (for the image scale at the retina).
+            eye centre in {S} [m] (for the image scale at the retina, and the tip's view
+            angle).
+        view_half_angle_rad: the task's view cone (v1's 35 deg): the tracker counts a pin
+            touched only with the tip inside it (:meth:`tip_view_angle`); None: no view rule.
     """
 
     def __init__(self, backend: RobotBackend, camera: PinholeCamera,
                  eye_centre_s: NDArray[np.float64], config: VisionConfig | None = None,
-                 eye: EyeParams | None = None) -> None:
+                 eye: EyeParams | None = None, view_half_angle_rad: float | None = None
+                 ) -> None:
         self.backend = backend
         self.config = config or VisionConfig()
         self.every = self.config.every(float(backend.control_dt_s))
         self.camera = camera.resized(self.config.width, self.config.height)
         depth = self.camera.depth_of(eye_centre_s) + (eye or EyeParams()).retina_radius_m
-        self.tracker = TaskTracker(self.camera.px_per_m(depth) * 1e-3, self.config.tracker)
+        self.eye_centre_s = np.asarray(eye_centre_s, dtype=float)
+        # the microscope's axis in {S}: the camera looks along its -z, through the eye centre
+        self.axis_s = np.asarray(self.camera.rot_s_cam, dtype=float) @ np.array([0.0, 0.0, -1.0])
+        self.tracker = TaskTracker(self.camera.px_per_m(depth) * 1e-3, self.config.tracker,
+                                   view_half_angle_rad=view_half_angle_rad)
         self.frame: NDArray[np.uint8] | None = None
         self.frame_time_s = math.nan
         self._ticks = 0
         self._peak_tip_n = math.nan  # the right tip force's peak since the last frame [N]
+        self._peak_in_view_n = math.nan  # ... over the ticks with the tip in the view
+        self._min_angle = math.inf  # the tip's least view angle since the last frame [rad]
         self._tare_sum, self._tare_n = np.zeros(3), 0
         self._out: NDArray[np.float32] = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
 
@@ -162,7 +172,7 @@ class VisionStep:
         self.tracker.reset(order)
         self._ticks = 0
         self._tare_sum, self._tare_n = np.zeros(3), 0
-        self._peak_tip_n = self._tared_tip_force(obs)
+        self._note(obs)
         return self._see(obs)
 
     def _tared_tip_force(self, obs: PairObservation) -> float:
@@ -183,21 +193,42 @@ class VisionStep:
         """After a control tick: a new frame every ``every`` ticks, else the held output (the
         right tip force's peak in between goes to the tracker with the next frame)."""
         self._ticks += 1
-        f = self._tared_tip_force(obs)
-        if math.isfinite(f):  # NaN: no sensor reading (the image-only rules then)
-            self._peak_tip_n = f if math.isnan(self._peak_tip_n) else max(self._peak_tip_n, f)
+        self._note(obs)
         if self._ticks % self.every == 0:
             return self._see(obs)
         return self._out.copy()
+
+    def _note(self, obs: PairObservation) -> None:
+        """One tick's tip force and view angle into the peaks the next frame's tracker gets:
+        a contact counts in view only on a tick with the tip in view (the contact and the
+        eye's turn that brings the pin into view can fall between two frames)."""
+        tr = self.tracker
+        f, a = self._tared_tip_force(obs), self.tip_view_angle(obs)
+        self._min_angle = min(self._min_angle, a)
+        if math.isfinite(f):  # NaN: no sensor reading (the image-only rules then)
+            self._peak_tip_n = f if math.isnan(self._peak_tip_n) else max(self._peak_tip_n, f)
+            if tr.view_half_angle_rad is None or \
+                    a <= tr.view_half_angle_rad - tr.config.view_margin_rad:
+                self._peak_in_view_n = f if math.isnan(self._peak_in_view_n) \
+                    else max(self._peak_in_view_n, f)
 
     def tip_uv(self, obs: PairObservation) -> NDArray[np.float64]:
         """The right tool tip's image position [px], from its kinematics."""
         return np.asarray(self.camera.project(obs.arms["right"].tip_pose[:3, 3]), dtype=float)
 
+    def tip_view_angle(self, obs: PairObservation) -> float:
+        """The right tool tip's angle from the microscope's axis, seen from the eye centre
+        [rad], from its kinematics (the task's view rule measures a pin's the same way)."""
+        d = np.asarray(obs.arms["right"].tip_pose[:3, 3], dtype=float) - self.eye_centre_s
+        n = float(np.linalg.norm(d))
+        return math.acos(max(-1.0, min(1.0, float(d @ self.axis_s) / n))) if n > 0 else 0.0
+
     def _see(self, obs: PairObservation) -> NDArray[np.float32]:
         self.frame = self._render()
         self.frame_time_s = float(obs.time_s)
-        peak, self._peak_tip_n = self._peak_tip_n, math.nan
+        peak = self._peak_in_view_n if math.isfinite(self._peak_in_view_n) else self._peak_tip_n
+        angle = self._min_angle
+        self._peak_tip_n, self._peak_in_view_n, self._min_angle = math.nan, math.nan, math.inf
         self._out = self.tracker.update(self.frame, self.tip_uv(obs),
-                                        peak if math.isfinite(peak) else None)
+                                        peak if math.isfinite(peak) else None, angle)
         return self._out.copy()

@@ -70,6 +70,16 @@ class TrackerConfig:
     the sensor: a learned policy that wavers near a pin, or turns back before it, fooled them
     into the next vessel."""
     contact_mm: float = 1.0
+    view_margin_rad: float = math.radians(1.2)
+    """With the task's view cone given (:class:`TaskTracker` ``view_half_angle_rad``): a contact
+    counts only with the tip's view angle (its kinematics, about the eye centre from the
+    microscope's axis) this far inside the cone, since the trial counts a pin only once the
+    pin's centre is in view. [I] the tip at first contact lies 1.3-1.6 deg nearer the axis than
+    the pin's centre (the expert, seeds 0-5, 24 touches). With 1.2 deg the tracker counts all
+    24, each 2-26 ticks after the trial does and none before; without the check a learned BC
+    pressing a pin 0.3-2.5 deg outside the view (seeds 1000, 1002, 1004, 1008) was counted,
+    and so were 14 of the expert's 24 first contacts, made before its eye turn brought the pin
+    into view."""
     pin_hold_fraction: float = 0.5
     """A pin blob smaller than this fraction of its largest sighting is occluded: the last
     estimate is kept."""
@@ -100,15 +110,21 @@ class TaskTracker:
     Args:
         px_per_mm: the image scale at the retina.
         config: distances; ``detector``: the colour detector.
+        view_half_angle_rad: the task's view cone (v1: 35 deg at the eye centre): a contact
+            counts only with the tip inside it by ``config.view_margin_rad`` (the tip's view
+            angle comes with each frame); None: no view rule.
     """
 
     def __init__(self, px_per_mm: float, config: TrackerConfig | None = None,
-                 detector: ColourDetector | None = None) -> None:
+                 detector: ColourDetector | None = None,
+                 view_half_angle_rad: float | None = None) -> None:
         if not (math.isfinite(px_per_mm) and px_per_mm > 0):
             raise ConfigError(f"tracker px_per_mm must be positive; got {px_per_mm}")
         self.px_per_mm = float(px_per_mm)
         self.config = config or TrackerConfig()
         self.detector = detector or ColourDetector.for_scale(px_per_mm)
+        self.view_half_angle_rad = view_half_angle_rad
+        self.tip_view_angle_rad = math.nan  # the latest frame's
         self.state = TrackerState()
         self.last_trunk: Trunk | None = None
         self.last_update_ms = math.nan  # the last update's cost, wall and CPU (benchmarks)
@@ -127,10 +143,15 @@ class TaskTracker:
     def done(self) -> bool:
         return self.state.vessel >= len(self.state.order)
 
-    def update(self, image: Image, tip_uv: Array, tip_force_n: float | None = None
-               ) -> NDArray[np.float32]:
+    def update(self, image: Image, tip_uv: Array, tip_force_n: float | None = None,
+               tip_view_angle_rad: float | None = None) -> NDArray[np.float32]:
         """One frame, the tip's image position (u, v) [px] and, where the tool has the sensor,
-        the peak tip-force magnitude since the last frame [N] -> the vision vector."""
+        the peak tip-force magnitude since the last frame [N] -> the vision vector.
+        ``tip_view_angle_rad``: the tip's angle from the microscope's axis at the eye centre
+        (needed with ``view_half_angle_rad``; None there: no contact counts), its least since
+        the last frame where ``tip_force_n`` is the peak over the ticks in view."""
+        self.tip_view_angle_rad = math.nan if tip_view_angle_rad is None \
+            else float(tip_view_angle_rad)
         if not self.state.order:
             raise ConfigError("the task tracker needs reset(order) before its first frame")
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -177,11 +198,18 @@ class TaskTracker:
                 np.hypot(*(tip - st.intersection))) <= self._px(cfg.start_mm)
             return
         if tip_force_n is not None and math.isfinite(tip_force_n):
-            if st.to_pin and tip_force_n >= cfg.contact_n and self._at_pin(tip):
+            if st.to_pin and tip_force_n >= cfg.contact_n and self._at_pin(tip) \
+                    and self.tip_in_view():
                 st.to_pin = False
         else:
             self._advance_by_image(tip)
         self._home(tip)
+
+    def tip_in_view(self) -> bool:
+        """The tip's view angle inside the task's view by the margin (True without a view)."""
+        if self.view_half_angle_rad is None:
+            return True
+        return self.tip_view_angle_rad <= self.view_half_angle_rad - self.config.view_margin_rad
 
     def _at_pin(self, tip: Array) -> bool:
         """Where a tip contact is the pin's: within ``contact_mm`` of it, or (a pin the right
