@@ -111,6 +111,12 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
                    "encoders: the tool's motion, which a smooth demonstrator's command carries "
                    "over from tick to tick), observation.tip_force, observation.tip_pose, "
                    "observation.pedal, observation.handle_wrench (default: none)")
+    p.add_argument("--std-floor", action="store_true",
+                   help="bc/act/diffusion: normalise each input by at least its floor (0.5 mm, "
+                   "0.01 rad, 2 %% of the image, 5 mN, 0.5 mm/s: STD_FLOORS in "
+                   "sherlearn/policies/inputs.py) instead of the demonstrations' own spread, "
+                   "which for an element they barely varied turns a policy's small drift into "
+                   "many standard deviations (default: lerobot's stats as they are)")
     p.add_argument("--val-episodes", type=nonnegative_int, default=None, metavar="N",
                    help="bc/act/diffusion: hold the last N episodes out of training and report "
                    "the open-loop action error per chunk slot on them (OUTPUT/open_loop.json, "
@@ -187,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
         res: Any = train_supervised(args.policy, args.dataset, args.output, train_config(args),
                                     model, args.fps, args.resume, not args.no_progress,
                                     privileged=args.privileged,
-                                    extra_inputs=tuple(args.add_input or ()))
+                                    extra_inputs=tuple(args.add_input or ()),
+                                    std_floor=args.std_floor)
     else:
         from sherlearn.train.rl import train_rl
 

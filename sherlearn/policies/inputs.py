@@ -166,3 +166,38 @@ def _folder_config(folder: Path) -> tuple[dict[str, Any], dict[str, Any] | None]
         if isinstance(lerobots, dict) and "type" in lerobots and "format" not in lerobots:
             return {}, {STATE_KEY: None}
     return read_config(folder), None
+
+
+STD_FLOORS: tuple[tuple[tuple[str, ...], float, str], ...] = (
+    (("_tip_px", "_tip_py", "_tip_pz", "_insertion_depth", "target_dx", "target_dy",
+      "target_dz", "right_x", "right_y", "right_z", "left_x", "left_y", "left_z"), 5e-4, "m"),
+    (("_yaw", "_pitch", "_shaft_x", "_shaft_y", "_shaft_z"), 1e-2, "rad"),
+    (("_du", "_dv", "tip_u", "tip_v"), 2e-2, "image widths"),
+    (("_Fx", "_Fy"), 5e-3, "N"),
+    (("_vel",), 5e-4, "m/s or rad/s"),
+)
+"""``train --std-floor``: the least standard deviation each input element is normalised by, by
+name suffix. [E] the scale below which a policy should not react: 0.5 mm of position (the task's
+reach tolerance is 0.3 mm), 0.01 rad, 2 % of the image (2.6 px), 5 mN of sclera force (the FBG's
+noise is 0.3 mN, the load tens of mN), 0.5 mm/s. An element the demonstrations barely varied
+(the expert's left tip moves 25 um sd sideways while the eye turns) is otherwise normalised by
+its tiny spread, so a learned policy's 0.3 mm of drift reads as 12 sd, far outside anything it
+was trained on."""
+
+
+def std_floor(name: str) -> float:
+    """The floor of :data:`STD_FLOORS` for the input element ``name`` (0: none)."""
+    for suffixes, floor, _ in STD_FLOORS:
+        if any(name.endswith(s) or name == s for s in suffixes):
+            return floor
+    return 0.0
+
+
+def floor_stats(stats: Mapping[str, Any], names: tuple[str, ...]) -> dict[str, Any]:
+    """``stats`` (mean, std, ...) of a vector with element ``names``, its std raised to each
+    element's :func:`std_floor`."""
+    out = dict(stats)
+    std = np.asarray(stats["std"], dtype=np.float32).reshape(-1)
+    floors = np.array([std_floor(n) for n in names], dtype=np.float32)
+    out["std"] = np.maximum(std, floors).astype(np.float32)
+    return out

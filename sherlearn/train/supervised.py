@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,7 @@ def _check_resume(output: Path, kind: str) -> None:
 
 
 def _columns(dataset: str | Path, fps: int | None, privileged: bool = False,
-             extra: tuple[str, ...] = ()) -> Columns:
+             extra: tuple[str, ...] = (), std_floor: bool = False) -> Columns:
     """The dataset's columns with the policy's inputs composed (:mod:`sherlearn.policies.inputs`):
     without the simulator's waypoint unless ``privileged``, with observation.vision if present."""
     from sherlearn.policies.inputs import select_inputs
@@ -59,6 +59,15 @@ def _columns(dataset: str | Path, fps: int | None, privileged: bool = False,
 
     cols = load_columns(dataset, (*DEFAULT_INPUTS, ACTION_KEY), optional=(VISION_KEY, *extra))
     cols = compose_columns(cols, select_inputs(cols.specs, privileged, extra))
+    if std_floor:
+        from sherlearn.policies.inputs import floor_stats
+
+        stats = dict(cols.stats)
+        for key in (k for k in stats if k != ACTION_KEY):
+            names = cols.specs[key].names
+            if names:
+                stats[key] = floor_stats(stats[key], tuple(names))
+        cols = replace(cols, stats=stats)
     if fps:
         if fps > cols.fps or cols.fps % fps:
             raise ConfigError(f"--fps must divide the dataset's {cols.fps} fps, got {fps}")
@@ -95,16 +104,18 @@ def make_learner(kind: str, cols: Columns, model: ModelOptions) -> Any:
 def train_supervised(kind: str, dataset: str | Path, output: str | Path, cfg: TrainConfig,
                      model: ModelOptions | None = None, fps: int | None = None,
                      resume: bool = False, progress: bool = True, privileged: bool = False,
-                     extra_inputs: tuple[str, ...] = ()) -> SupervisedReport:
+                     extra_inputs: tuple[str, ...] = (), std_floor: bool = False
+                     ) -> SupervisedReport:
     """``sherlearn train --policy bc|act|diffusion``: ``cfg.steps`` steps on ``dataset``
     (subsampled to ``fps`` if given), the checkpoint in ``output``; ``privileged``: the
     whole observation.state (the simulator's waypoint) among the inputs; ``extra_inputs``:
-    observation features a real pair also has, appended to the model's state."""
+    observation features a real pair also has, appended to the model's state; ``std_floor``:
+    each input's std raised to its floor (:data:`sherlearn.policies.inputs.STD_FLOORS`)."""
     output = Path(output)
     if resume:
         _check_resume(output, kind)
     seed_everything(cfg.seed)  # the same initial weights in every process
-    cols = _columns(dataset, fps, privileged, tuple(extra_inputs))
+    cols = _columns(dataset, fps, privileged, tuple(extra_inputs), std_floor)
     n_val = default_val_episodes(cols.num_episodes) if cfg.val_episodes is None \
         else cfg.val_episodes
     cols, val_eps, val_rows = cols.hold_out(n_val)
