@@ -12,6 +12,9 @@ spec                                   agent
 ``device:RIGHT[:LEFT]``                input devices (keyboard, spacemouse, ...)
 ``checkpoint:DIR`` or a folder         a trained policy (sherlearn.policies.loader)
 ``package.module:factory``             a plug-in factory
+``expert``                             the scripted expert (sherlearn.teleop.expert)
+``reallog[:SEED]``                     the real logs' protocol (one hand, cooperative)
+``dagger:DIR[:BETA]``                  a checkpoint drives, the expert labels (record)
 =====================================  ==========================================
 
 More: ``@AgentConfig.register_subclass("name")`` on a frozen dataclass (see
@@ -29,6 +32,7 @@ from sherlearn.agents.builtin import (
     env_features,
     register_agent,
 )
+from sherlearn.agents.dagger import DaggerConfig, TeacherLabelled
 from sherlearn.agents.registry import (
     PLUGIN_MODULES,
     AgentConfig,
@@ -40,7 +44,8 @@ from sherlearn.agents.registry import (
 )
 
 __all__ = [
-    "PLUGIN_MODULES", "AgentConfig", "AgentContext", "CheckpointConfig", "DeviceConfig",
+    "PLUGIN_MODULES", "AgentConfig", "AgentContext", "CheckpointConfig", "DaggerConfig",
+    "DeviceConfig", "TeacherLabelled",
     "FactoryConfig", "OperatorConfig", "RandomConfig", "RandomPolicy", "ScriptedConfig",
     "agent_choices", "agent_names", "env_features", "make_agent", "parse_agent",
     "register_agent",

@@ -189,7 +189,7 @@ def env_features() -> dict[str, dict[str, object]]:
 def check_deployable(agent: AgentConfig, robot: str) -> None:
     """Refuse a checkpoint agent that reads the simulator's waypoint on ``robot`` ``"ros"``
     (:func:`sherlearn.policies.inputs.check_deployable`); other agents pass."""
-    if isinstance(agent, DaggerConfig) and robot == "ros":
+    if getattr(agent, "labels_with_the_expert", False) and robot == "ros":
         raise ConfigError("--agent dagger: its teacher, the scripted expert, steers by the "
                           "simulator's waypoint, which the real pair has not; record DAgger "
                           "rollouts on --robot sim")
@@ -315,49 +315,6 @@ class ExpertConfig(AgentConfig):
         from sherlearn.teleop.expert import ScriptedExpert
 
         return ScriptedExpert(control_dt_s=ctx.control_dt_s)
-
-
-@AgentConfig.register_subclass("dagger")
-@dataclass(frozen=True)
-class DaggerConfig(AgentConfig):
-    """A checkpoint drives while the scripted expert labels each tick (the rollouts of DAgger,
-    sherlearn.agents.dagger): record them with ``sherlearn record --agent dagger:DIR[:BETA]``;
-    the ``action`` column holds the expert's command, ``safety.*`` the executed one's."""
-
-    usage = "dagger:DIR[:BETA]"
-    per_process = True
-    path: str = ""
-    beta: float = 0.0
-
-    @classmethod
-    def from_args(cls, args: str | None) -> AgentConfig:
-        path, beta = args or "", ""
-        head, sep, tail = path.rpartition(":")
-        if sep and not Path(path).is_dir():
-            path, beta = head, tail
-        try:
-            b = float(beta) if beta else 0.0
-        except ValueError:
-            raise ConfigError(f"dagger:{args}: BETA must be a number in [0, 1]; use "
-                              f"{cls.usage}") from None
-        if not path or not Path(path).is_dir():
-            raise ConfigError(f"dagger:{args or ''}: no such checkpoint folder: "
-                              f"{path or '(none)'}; use {cls.usage}")
-        if not 0.0 <= b <= 1.0:
-            raise ConfigError(f"dagger:{args}: BETA must be in [0, 1], got {b}")
-        return cls(str(Path(path)), b)
-
-    def spec(self) -> str:
-        return f"dagger:{self.path}" + (f":{self.beta:g}" if self.beta else "")
-
-    def build(self, ctx: AgentContext) -> Any:
-        from sherlearn.agents.dagger import TeacherLabelled
-        from sherlearn.teleop.expert import ScriptedExpert
-
-        learner = CheckpointConfig(self.path).build(ctx)
-        return TeacherLabelled(learner, ScriptedExpert(control_dt_s=ctx.control_dt_s),
-                               self.beta, ctx.seed,
-                               describe={"learner": self.path, "teacher": "expert"})
 
 
 def register_agent(name: str, factory: Callable[[AgentContext], Any],

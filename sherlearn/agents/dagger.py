@@ -20,10 +20,16 @@ episode's condition says so: ``action_labels``).
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+
+from sherlearn.agents.builtin import CheckpointConfig
+from sherlearn.agents.registry import AgentConfig, AgentContext
+from sherlearn.errors import ConfigError
 
 Observation = dict[str, NDArray[np.float32]]
 
@@ -60,3 +66,47 @@ class TeacherLabelled:
         if self.beta > 0.0 and self.rng.random() < self.beta:
             return self.label.copy()
         return executed
+
+
+@AgentConfig.register_subclass("dagger")
+@dataclass(frozen=True)
+class DaggerConfig(AgentConfig):
+    """A checkpoint drives while the scripted expert labels each tick (the rollouts of DAgger,
+    sherlearn.agents.dagger): record them with ``sherlearn record --agent dagger:DIR[:BETA]``;
+    the ``action`` column holds the expert's command, ``safety.*`` the executed one's."""
+
+    usage = "dagger:DIR[:BETA]"
+    per_process = True
+    labels_with_the_expert: ClassVar[bool] = True  # refused on --robot ros (check_deployable)
+    path: str = ""
+    beta: float = 0.0
+
+    @classmethod
+    def from_args(cls, args: str | None) -> AgentConfig:
+        path, beta = args or "", ""
+        head, sep, tail = path.rpartition(":")
+        if sep and not Path(path).is_dir():
+            path, beta = head, tail
+        try:
+            b = float(beta) if beta else 0.0
+        except ValueError:
+            raise ConfigError(f"dagger:{args}: BETA must be a number in [0, 1]; use "
+                              f"{cls.usage}") from None
+        if not path or not Path(path).is_dir():
+            raise ConfigError(f"dagger:{args or ''}: no such checkpoint folder: "
+                              f"{path or '(none)'}; use {cls.usage}")
+        if not 0.0 <= b <= 1.0:
+            raise ConfigError(f"dagger:{args}: BETA must be in [0, 1], got {b}")
+        return cls(str(Path(path)), b)
+
+    def spec(self) -> str:
+        return f"dagger:{self.path}" + (f":{self.beta:g}" if self.beta else "")
+
+    def build(self, ctx: AgentContext) -> Any:
+        from sherlearn.agents.dagger import TeacherLabelled
+        from sherlearn.teleop.expert import ScriptedExpert
+
+        learner = CheckpointConfig(self.path).build(ctx)
+        return TeacherLabelled(learner, ScriptedExpert(control_dt_s=ctx.control_dt_s),
+                               self.beta, ctx.seed,
+                               describe={"learner": self.path, "teacher": "expert"})
