@@ -68,3 +68,13 @@ def test_the_checkpoint_normalises_by_the_floor_where_the_data_varied_less(
     np.testing.assert_allclose(_std(floored, "observation.sclera_force"),
                                np.maximum(force, 5e-3), rtol=1e-6)
     np.testing.assert_allclose(_std(floored, "action"), _std(plain, "action"))  # outputs as-is
+
+
+def test_rl_refuses_the_supervised_input_flags(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    for flags in (["--std-floor"], ["--add-input", "observation.joint_velocity"],
+                  ["--privileged"]):
+        assert cli.main(["train", "--policy", "sac", "--output", str(tmp_path / "rl"),
+                         *flags]) == 2
+        err = capsys.readouterr().err
+        assert f"{flags[0]}: only bc, act and diffusion read them" in err, err

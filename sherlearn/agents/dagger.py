@@ -103,7 +103,6 @@ class DaggerConfig(AgentConfig):
         return f"dagger:{self.path}" + (f":{self.beta:g}" if self.beta else "")
 
     def build(self, ctx: AgentContext) -> Any:
-        from sherlearn.agents.dagger import TeacherLabelled
         from sherlearn.teleop.expert import ScriptedExpert
 
         learner = CheckpointConfig(self.path).build(ctx)

@@ -142,6 +142,11 @@ def _check(args: argparse.Namespace) -> None:
     if args.resume and args.force:
         raise ConfigError("--resume continues the checkpoint in --output and --force replaces "
                           "it: pass one of them")
+    given = [f for f, on in (("--add-input", args.add_input), ("--std-floor", args.std_floor),
+                             ("--privileged", args.privileged)) if on]
+    if args.policy not in SUPERVISED_KINDS and given:
+        raise ConfigError(f"{', '.join(given)}: only bc, act and diffusion read them; "
+                          f"--policy {args.policy} trains on the environment's observation")
     if args.policy in SUPERVISED_KINDS and args.dataset is None:
         raise ConfigError(f"--policy {args.policy} needs --dataset DIR (a LeRobot dataset from "
                           "`sherlearn record`)")

@@ -143,9 +143,10 @@ class VisionStep:
         self.frame: NDArray[np.uint8] | None = None
         self.frame_time_s = math.nan
         self._ticks = 0
-        self._peak_tip_n = math.nan  # the right tip force's peak since the last frame [N]
-        self._peak_in_view_n = math.nan  # ... over the ticks with the tip in the view
-        self._min_angle = math.inf  # the tip's least view angle since the last frame [rad]
+        # since the last frame: the right tip force's peak over the ticks with the tip in the
+        # view [N] (NaN: no such tick), whether the tool read a force at all, the tip's least
+        # view angle [rad]
+        self._peak_in_view_n, self._sensed, self._min_angle = math.nan, False, math.inf
         self._tare_sum, self._tare_n = np.zeros(3), 0
         self._out: NDArray[np.float32] = np.zeros(VISION_FEATURE.dim, dtype=np.float32)
 
@@ -202,15 +203,13 @@ class VisionStep:
         """One tick's tip force and view angle into the peaks the next frame's tracker gets:
         a contact counts in view only on a tick with the tip in view (the contact and the
         eye's turn that brings the pin into view can fall between two frames)."""
-        tr = self.tracker
         f, a = self._tared_tip_force(obs), self.tip_view_angle(obs)
         self._min_angle = min(self._min_angle, a)
         if math.isfinite(f):  # NaN: no sensor reading (the image-only rules then)
-            self._peak_tip_n = f if math.isnan(self._peak_tip_n) else max(self._peak_tip_n, f)
-            if tr.view_half_angle_rad is None or \
-                    a <= tr.view_half_angle_rad - tr.config.view_margin_rad:
-                self._peak_in_view_n = f if math.isnan(self._peak_in_view_n) \
-                    else max(self._peak_in_view_n, f)
+            self._sensed = True
+            if self.tracker.angle_in_view(a) and (math.isnan(self._peak_in_view_n)
+                                                or f > self._peak_in_view_n):
+                self._peak_in_view_n = f
 
     def tip_uv(self, obs: PairObservation) -> NDArray[np.float64]:
         """The right tool tip's image position [px], from its kinematics."""
@@ -226,9 +225,10 @@ class VisionStep:
     def _see(self, obs: PairObservation) -> NDArray[np.float32]:
         self.frame = self._render()
         self.frame_time_s = float(obs.time_s)
-        peak = self._peak_in_view_n if math.isfinite(self._peak_in_view_n) else self._peak_tip_n
+        # with the sensor: the peak in view, 0 without a tick in view (no contact counts then)
+        peak = None if not self._sensed else (
+            self._peak_in_view_n if math.isfinite(self._peak_in_view_n) else 0.0)
         angle = self._min_angle
-        self._peak_tip_n, self._peak_in_view_n, self._min_angle = math.nan, math.nan, math.inf
-        self._out = self.tracker.update(self.frame, self.tip_uv(obs),
-                                        peak if math.isfinite(peak) else None, angle)
+        self._peak_in_view_n, self._sensed, self._min_angle = math.nan, False, math.inf
+        self._out = self.tracker.update(self.frame, self.tip_uv(obs), peak, angle)
         return self._out.copy()

@@ -205,11 +205,16 @@ class TaskTracker:
             self._advance_by_image(tip)
         self._home(tip)
 
-    def tip_in_view(self) -> bool:
-        """The tip's view angle inside the task's view by the margin (True without a view)."""
+    def angle_in_view(self, angle_rad: float) -> bool:
+        """A tip view angle inside the task's view by the margin (True without a view rule;
+        False for NaN)."""
         if self.view_half_angle_rad is None:
             return True
-        return self.tip_view_angle_rad <= self.view_half_angle_rad - self.config.view_margin_rad
+        return angle_rad <= self.view_half_angle_rad - self.config.view_margin_rad
+
+    def tip_in_view(self) -> bool:
+        """The latest frame's tip view angle inside the task's view (:meth:`angle_in_view`)."""
+        return self.angle_in_view(self.tip_view_angle_rad)
 
     def _at_pin(self, tip: Array) -> bool:
         """Where a tip contact is the pin's: within ``contact_mm`` of it, or (a pin the right

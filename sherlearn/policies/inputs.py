@@ -188,7 +188,7 @@ was trained on."""
 def std_floor(name: str) -> float:
     """The floor of :data:`STD_FLOORS` for the input element ``name`` (0: none)."""
     for suffixes, floor, _ in STD_FLOORS:
-        if any(name.endswith(s) or name == s for s in suffixes):
+        if name.endswith(suffixes):
             return floor
     return 0.0
 

@@ -270,7 +270,7 @@ class _Take:
         s, tick = self.s, self.tick
         on_stride = tick % s.stride == 0
         if s.labeller is not None:
-            frame["action"] = np.asarray(s.labeller.label, dtype=np.float32).copy()
+            frame["action"] = s.labeller.label  # float32, a new array each tick
         if s.log:
             s.log.log_tick(frame, tick, self.clock, self.image if on_stride else None)
         self.clock = float(info.get("time_s", self.clock + s.dt))
