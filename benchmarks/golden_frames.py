@@ -20,6 +20,8 @@ import sys
 
 import numpy as np
 
+from sherlearn.features import LEGACY_STATE_DIM
+
 
 def record(safety: str, name: str, seed: int, max_frames: int | None = None
            ) -> dict[str, np.ndarray]:
@@ -68,9 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         same = 0
         for e, d in episodes.items():
             keys = [k for k in d if f"{e}/{k}" in old]  # keys added since are not compared
-            ok = bool(keys) and all(old[f"{e}/{k}"].shape == d[k].shape
-                                    and np.array_equal(old[f"{e}/{k}"], d[k], equal_nan=True)
-                                    for k in keys)
+            ok = bool(keys) and all(_same(k, old[f"{e}/{k}"], d[k]) for k in keys)
             same += ok
             new = sorted(set(d) - set(keys))
             print(f"{e}: {'identical' if ok else 'DIFFERENT'} ({len(d['reward'])} frames, "
@@ -79,6 +79,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{same}/{len(episodes)} episodes identical")
         return 0 if same == len(episodes) else 1
     return 0
+
+
+def _same(key: str, old: np.ndarray, new: np.ndarray) -> bool:
+    """Identical frames; an ``observation.state`` recorded before the sclera force was appended
+    to it (29 columns) is compared on those columns."""
+    if key == "observation.state" and old.shape[1:] == (LEGACY_STATE_DIM,) != new.shape[1:]:
+        new = new[:, :LEGACY_STATE_DIM]
+    return old.shape == new.shape and np.array_equal(old, new, equal_nan=True)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 ARM_AXES = ("x", "y")
 JOINTS = ("x", "y", "z", "yaw", "pitch")
 TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
@@ -62,11 +64,25 @@ STATE_NAMES: tuple[str, ...] = tuple(
     + _per_arm(("insertion_depth",))  # [m]
     + ["target_dx", "target_dy", "target_dz"]  # right arm's current target minus its tip, {S} [m]
     + ["target_is_pin", "trial_progress"]  # 1 while heading to a pin; waypoints done / total
+    + _per_arm(("Fx", "Fy"))  # the FBG sclera force again (STATE_FORCE_NAMES) [N]
 )
+STATE_FORCE_NAMES: tuple[str, ...] = tuple(_per_arm(("Fx", "Fy")))
+"""The sclera force inside ``observation.state``: the same four numbers as
+``observation.sclera_force``, in its order, so that lerobot's tools that read only the state see
+it: ``lerobot-dataset-viz`` plots it (its viewer and its Foxglove playback show
+``observation.state`` and ``action`` only) and ``lerobot-train`` normalises it with the state (an
+ENV input it leaves unnormalised by default). sherlearn's own learners read
+``observation.sclera_force`` and leave these out of the state they compose
+(:func:`sherlearn.policies.inputs.select_inputs`). Appended last, so every older element keeps its
+index; datasets recorded before have the first :data:`LEGACY_STATE_DIM` elements only."""
+LEGACY_STATE_DIM = len(STATE_NAMES) - len(STATE_FORCE_NAMES)
+"""Length of ``observation.state`` in datasets and lerobot checkpoints from before the sclera
+force was added to it (29): a prefix of today's state."""
 
 OBSERVATION_FEATURES: tuple[Feature, ...] = (
     Feature("observation.state", STATE_NAMES, "mixed (see names)",
-            "joints, tool tips, shaft axes, insertion depths, the right arm's task target"),
+            "joints, tool tips, shaft axes, insertion depths, the right arm's task target, "
+            "the sclera force (a copy of observation.sclera_force)"),
     Feature("observation.sclera_force", tuple(_per_arm(("Fx", "Fy"))), "N",
             "FBG sclera force the tool applies to the sclera, in the tool frame {B}"),
     Feature("observation.tip_force", tuple(_per_arm(("Ftx", "Fty", "Ftz"))), "N",
@@ -146,6 +162,9 @@ def lerobot_features() -> dict[str, dict[str, object]]:
     return {f.key: f.lerobot() for f in FEATURES}
 
 
+STATE_FORCE_SLICE = slice(STATE_NAMES.index(STATE_FORCE_NAMES[0]), len(STATE_NAMES))
+
+
 def state_index(name: str) -> int:
     return STATE_NAMES.index(name)
 
@@ -153,10 +172,16 @@ def state_index(name: str) -> int:
 def fill_copies(frame: dict[str, Any]) -> dict[str, Any]:
     """``frame`` with every :attr:`Feature.copy_of` feature set from its source (in place;
     returned). For frames built feature by feature (importers) rather than by the robot's
-    ``observation_dict``."""
+    ``observation_dict``), and the state's sclera force (:data:`STATE_FORCE_NAMES`) from
+    ``observation.sclera_force``."""
     for f in FEATURES:
         if f.copy_of is not None and f.copy_of in frame:
             frame[f.key] = frame[f.copy_of].copy()
+    state, force = frame.get("observation.state"), frame.get(SCLERA_FORCE_KEY)
+    if state is not None and force is not None and len(state) == len(STATE_NAMES):
+        state = np.array(state, copy=True)
+        state[STATE_FORCE_SLICE] = force
+        frame["observation.state"] = state
     return frame
 
 

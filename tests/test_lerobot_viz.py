@@ -1,5 +1,6 @@
 """lerobot's dataset viewer and sclera forces: lerobot-dataset-viz alone logs only
-observation.state and action; `sherlearn view` runs lerobot's viewer and adds |F_s| per arm in mN
+observation.state and action, so the sclera force is in the state (features.STATE_FORCE_NAMES) and
+reaches it there, by name; `sherlearn view` runs lerobot's viewer and adds |F_s| per arm in mN
 with the 100 / 120 mN lines and the safety features to the same rerun recording (.rrd read back
 with rerun's own reader)."""
 
@@ -16,6 +17,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 pytest.importorskip("rerun", reason="pip install 'lerobot[viz]==0.6.1' (rerun-sdk)")
 
 from sherlearn import cli  # noqa: E402
+from sherlearn.features import STATE_FORCE_SLICE  # noqa: E402
 from sherlearn.record import load_dataset  # noqa: E402
 from sherlearn.record.session import Controls, RecordConfig, record_session  # noqa: E402
 from sherlearn.record.view import read_rrd_series, read_rrd_views  # noqa: E402
@@ -60,6 +62,12 @@ def test_lerobots_viewer_alone_logs_state_and_action_only(
     assert set(got) == {"state", "action"}
     cols = _columns(dataset, EPISODE)
     np.testing.assert_allclose(got["state"]["values"], cols["observation.state"], rtol=1e-6)
+    # the sclera force reaches lerobot's own viewer inside the state, under its names
+    forces = got["state"]["values"][:, STATE_FORCE_SLICE]
+    np.testing.assert_array_equal(forces, cols["observation.sclera_force"].astype(float))
+    assert np.abs(forces).max() > 1e-4  # a real load, not zeros
+    names = lerobot_dataset_viz.get_feature_names(load_dataset(dataset), "observation.state")
+    assert names[STATE_FORCE_SLICE] == ["right_Fx", "right_Fy", "left_Fx", "left_Fy"]
 
 
 def test_sherlearn_view_adds_forces_and_safety_to_lerobots_views(dataset: Path,

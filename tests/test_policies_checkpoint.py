@@ -12,6 +12,7 @@ from _policy_data import record_scripted
 
 from sherlearn.cli import main
 from sherlearn.errors import CheckpointError
+from sherlearn.features import STATE_NAMES
 from sherlearn.policies.loader import load_policy
 
 
@@ -41,7 +42,7 @@ def test_files_are_safetensors_and_json(bc_ckpt: Path) -> None:
     assert not [n for n in names if n.endswith((".pt", ".pth", ".pkl", ".bin", ".zip"))]
     cfg = json.loads((bc_ckpt / "config.json").read_text())
     assert cfg["kind"] == "bc" and cfg["format"] == "sherlearn-policy"
-    assert cfg["features"]["inputs"]["observation.state"]["shape"] == [29]
+    assert cfg["features"]["inputs"]["observation.state"]["shape"] == [len(STATE_NAMES)]
     from safetensors.torch import load_file
 
     keys = load_file(str(bc_ckpt / "model.safetensors"))
@@ -89,10 +90,18 @@ def test_features_mismatch_is_refused_naming_it(bc_ckpt: Path, tmp_path: Path) -
     cfg = json.loads((bad / "config.json").read_text())
     cfg["features"]["inputs"]["observation.state"]["shape"] = [28]
     (bad / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(CheckpointError, match=r"observation\.state.*\(28,\).*\(29,\)"):
+    with pytest.raises(CheckpointError, match=r"observation\.state.*\(28,\).*\(33,\)"):
+        load_policy(bad)
+    # the legacy state (before the sclera force was appended) is a prefix, but its names must
+    # be the prefix's
+    cfg["features"]["inputs"]["observation.state"]["shape"] = [29]
+    cfg["features"]["inputs"]["observation.state"]["names"] = list(STATE_NAMES[1:30])
+    (bad / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match=r"observation\.state.*\(29,\).*\(33,\)"):
         load_policy(bad)
     # names differ
-    cfg["features"]["inputs"]["observation.state"]["shape"] = [29]
+    cfg["features"]["inputs"]["observation.state"]["shape"] = [33]
+    cfg["features"]["inputs"]["observation.state"]["names"] = list(STATE_NAMES)
     names = cfg["features"]["inputs"]["observation.sclera_force"]["names"]
     cfg["features"]["inputs"]["observation.sclera_force"]["names"] = names[::-1]
     (bad / "config.json").write_text(json.dumps(cfg))

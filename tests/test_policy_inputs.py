@@ -16,7 +16,14 @@ import pytest
 import sherlearn  # noqa: F401 - registers the environment
 from sherlearn.cli import main
 from sherlearn.errors import CheckpointError, ConfigError
-from sherlearn.features import PRIVILEGED_STATE_NAMES, STATE_NAMES, VISION_FEATURE, VISION_NAMES
+from sherlearn.features import (
+    LEGACY_STATE_DIM,
+    PRIVILEGED_STATE_NAMES,
+    STATE_FORCE_NAMES,
+    STATE_NAMES,
+    VISION_FEATURE,
+    VISION_NAMES,
+)
 from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.policies.inputs import check_deployable, needs_privileged
 from sherlearn.policies.loader import load_policy
@@ -131,13 +138,14 @@ def test_selection_is_stored_by_element_name(ckpts: dict[str, Path]) -> None:
     cfg = json.loads((ckpts["act"] / "sherlearn.json").read_text())
     parts = dict((k, names) for k, names in cfg["selection"]["parts"])
     assert parts["observation.state"] == [n for n in STATE_NAMES
-                                          if n not in PRIVILEGED_STATE_NAMES]
+                                          if n not in PRIVILEGED_STATE_NAMES + STATE_FORCE_NAMES]
     assert parts["observation.vision"] == list(VISION_NAMES)
     assert cfg["selection"]["privileged"] is False
     lr_cfg = json.loads((ckpts["act"] / "config.json").read_text())  # lerobot's
     assert lr_cfg["input_features"]["observation.state"]["shape"] == [24 + 10]
     priv = json.loads((ckpts["act_priv"] / "sherlearn.json").read_text())
-    assert dict(priv["selection"]["parts"])["observation.state"] == list(STATE_NAMES)
+    assert dict(priv["selection"]["parts"])["observation.state"] == [
+        n for n in STATE_NAMES if n not in STATE_FORCE_NAMES]  # read as observation.sclera_force
 
 
 def test_missing_vision_at_run_time_is_one_line(ckpts: dict[str, Path]) -> None:
@@ -155,7 +163,8 @@ def _meta_stats(dataset: Path) -> dict[str, dict[str, np.ndarray]]:
 
 def _expected_state_stats(dataset: Path, privileged: bool = False) -> dict[str, np.ndarray]:
     st = _meta_stats(dataset)
-    keep = [i for i, n in enumerate(STATE_NAMES) if privileged or n not in PRIVILEGED_STATE_NAMES]
+    keep = [i for i, n in enumerate(STATE_NAMES) if n not in STATE_FORCE_NAMES
+            and (privileged or n not in PRIVILEGED_STATE_NAMES)]
     return {s: np.concatenate([st["observation.state"][s][keep], st["observation.vision"][s]])
             for s in ("mean", "std", "min", "max")}
 
@@ -208,13 +217,18 @@ def test_refused_on_the_real_pair(ckpts: dict[str, Path], capsys: pytest.Capture
 def test_checkpoint_from_before_selections_acts_on_the_whole_state(ckpts: dict[str, Path],
                                                                    tmp_path: Path) -> None:
     """A config without a selection (as before): the whole state, as its weights were
-    trained; it needs the waypoint."""
+    trained; it needs the waypoint. Such checkpoints read the 29-element state of their time
+    (before the sclera force was appended to it), the first elements of today's: the privileged
+    selection's today, so the same weights stand in for one."""
     import shutil
 
     old = tmp_path / "old"
     shutil.copytree(ckpts["bc_plain_priv"], old)
     cfg = json.loads((old / "config.json").read_text())
-    cfg.pop("selection")
+    assert dict(cfg.pop("selection")["parts"])["observation.state"] == list(
+        STATE_NAMES[:LEGACY_STATE_DIM])
+    cfg["features"]["inputs"]["observation.state"] = {
+        "shape": [LEGACY_STATE_DIM], "names": list(STATE_NAMES[:LEGACY_STATE_DIM])}
     (old / "config.json").write_text(json.dumps(cfg))
     assert needs_privileged(cfg)
     before, now = load_policy(old), load_policy(ckpts["bc_plain_priv"])

@@ -349,3 +349,42 @@ def test_resume_goes_on_without_features_added_since(tmp_path: Path) -> None:
     bad["observation.tip_force"] = {**bad["observation.tip_force"], "shape": (7,)}
     with pytest.raises(DatasetError, match="cannot resume"):
         EpisodeWriter.resume(root, REPO, features=bad)
+
+
+def test_resume_a_dataset_from_before_the_state_held_the_force(tmp_path: Path) -> None:
+    """A dataset whose observation.state is the older 29-element one (before the sclera force
+    was appended to it) resumes; its new episodes write that prefix, element for element; a
+    29-element state under other names is refused."""
+    from sherlearn.features import LEGACY_STATE_DIM, STATE_NAMES
+    from sherlearn.record.spec import legacy_state_feature
+
+    root = tmp_path / "old"
+    old = {**dataset_features(), "observation.state": legacy_state_feature()}
+    w = EpisodeWriter.create(root, REPO, features=old)
+    for fr in frames(5):
+        w.add_frame({**fr, "observation.state": fr["observation.state"][:LEGACY_STATE_DIM]},
+                    "task 0")
+    w.save_episode({"seed": 0})
+    w.finalize()
+    new = frames(4, seed=1)
+    write(root, [4], resume=True)  # frames of today: the 33-element state
+    ds = load_dataset(root, REPO)
+    assert ds.meta.total_episodes == 2 and len(ds) == 9
+    assert tuple(ds.meta.features["observation.state"]["shape"]) == (LEGACY_STATE_DIM,)
+    cols = ds.hf_dataset.with_format("numpy")
+    got = np.stack(cols["observation.state"])[5:]
+    want = np.stack([f["observation.state"][:LEGACY_STATE_DIM] for f in new])
+    assert len(STATE_NAMES) > LEGACY_STATE_DIM
+    np.testing.assert_array_equal(got, want)
+    other = {**old, "observation.state": {**legacy_state_feature(),
+                                          "names": list(STATE_NAMES[1:LEGACY_STATE_DIM + 1])}}
+    root2 = tmp_path / "other"
+    w = EpisodeWriter.create(root2, REPO, features=other)
+    for fr in frames(3):
+        w.add_frame({**fr, "observation.state": fr["observation.state"][:LEGACY_STATE_DIM]},
+                    "task 0")
+    w.save_episode({"seed": 0})
+    w.finalize()
+    with pytest.raises(DatasetError, match=r"cannot resume.*observation.state shape: "
+                                           r"dataset \(29,\), asked \(33,\)"):
+        EpisodeWriter.resume(root2, REPO)

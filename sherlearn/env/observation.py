@@ -19,13 +19,14 @@ def observation_dict(
     ``observation.environment_state`` is the sclera force again, under the name lerobot's ACT
     and diffusion read as their environment input."""
     r, lf = obs.arms["right"], obs.arms["left"]
+    sclera = np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32)
     state = np.concatenate([
         r.q, lf.q, r.tip_pose[:3, 3], lf.tip_pose[:3, 3], r.tip_pose[:3, 2], lf.tip_pose[:3, 2],
         [r.insertion_depth, lf.insertion_depth], target_rel_m, [target_is_pin, trial_progress],
+        sclera,  # features.STATE_FORCE_NAMES: the sclera force again, for lerobot's tools
     ])
     pose = np.concatenate([r.tip_pose[:3, 3], quat_wxyz(r.tip_pose[:3, :3]),
                            lf.tip_pose[:3, 3], quat_wxyz(lf.tip_pose[:3, :3])])
-    sclera = np.concatenate([r.sclera_force, lf.sclera_force]).astype(F32)
     return {
         "observation.state": state.astype(F32),
         "observation.sclera_force": sclera,

@@ -4,6 +4,8 @@
         (features.PRIVILEGED_STATE_NAMES) + observation.vision (when the dataset has it)
         -> the model's observation.state (lerobot's OBS_STATE); the sclera force as it is
     --privileged: the whole observation.state (+ observation.vision when present)
+    either way without the state's copy of the sclera force (features.STATE_FORCE_NAMES): the
+    model reads observation.sclera_force itself
 
 The selection is stored in the checkpoint by element name (:class:`InputSelection`,
 ``config["selection"]``); :class:`Composer` builds the model's vector from an observation dict
@@ -23,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import CheckpointError, ConfigError
-from sherlearn.features import PRIVILEGED_STATE_NAMES
+from sherlearn.features import PRIVILEGED_STATE_NAMES, STATE_FORCE_NAMES
 from sherlearn.policies.specs import (
     SELECTION_KEY,
     STATE_KEY,
@@ -55,7 +57,8 @@ def select_inputs(specs: Mapping[str, FeatureSpec], privileged: bool = False,
     if names is None:
         raise ConfigError(f"{STATE_KEY} has no element names: cannot leave the simulator's "
                           "waypoint out (re-record with this sherlearn, or pass --privileged)")
-    state = names if privileged else tuple(n for n in names if n not in PRIVILEGED_STATE_NAMES)
+    drop = set(STATE_FORCE_NAMES) | (set() if privileged else set(PRIVILEGED_STATE_NAMES))
+    state = tuple(n for n in names if n not in drop)
     parts: list[tuple[str, tuple[str, ...]]] = [(STATE_KEY, tuple(state))]
     vision = specs.get(VISION_KEY)
     if vision is not None:

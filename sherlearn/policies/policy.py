@@ -64,6 +64,8 @@ class Policy:
                 raise CheckpointError(f"policy {self.path} needs observation key {key!r}; the "
                                       f"observation has {sorted(observation)}")
             val = np.asarray(observation[key], dtype=np.float32)
+            if _legacy_state(key, spec.shape, val.shape):
+                val = val[: spec.shape[0]]
             if val.shape != spec.shape:
                 raise CheckpointError(f"policy {self.path}: observation {key!r} has shape "
                                       f"{val.shape}, the checkpoint expects {spec.shape}")
@@ -159,6 +161,16 @@ def _expected(expect: ExpectFeatures | Any | None) -> dict[str, FeatureSpec]:
     return {k: _as_spec(k, v) for k, v in items}
 
 
+def _legacy_state(key: str, have: tuple[int, ...], given: tuple[int, ...]) -> bool:
+    """A checkpoint trained on ``observation.state`` from before the sclera force was appended
+    to it (:data:`sherlearn.features.LEGACY_STATE_DIM` elements, a prefix of today's): it reads
+    the first elements of today's state, which are the same."""
+    from sherlearn.features import LEGACY_STATE_DIM, STATE_NAMES
+
+    return (key == "observation.state" and have == (LEGACY_STATE_DIM,)
+            and given == (len(STATE_NAMES),))
+
+
 def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: FeatureSpec,
                    expect: ExpectFeatures | Any | None = None) -> None:
     """Refuse a checkpoint whose features do not match; the message names each mismatch."""
@@ -174,6 +186,10 @@ def check_features(path: Path, inputs: Mapping[str, FeatureSpec], action: Featur
         if want_spec is None:
             problems.append(f"{key!r} is not in the environment's features "
                             f"({sorted(want)})")
+            continue
+        if _legacy_state(key, spec.shape, want_spec.shape) and (
+                spec.names is None or want_spec.names is None
+                or tuple(spec.names) == tuple(want_spec.names)[: spec.shape[0]]):
             continue
         if spec.shape != want_spec.shape:
             problems.append(f"{key!r} has shape {spec.shape} in the checkpoint but "

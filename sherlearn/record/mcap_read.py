@@ -18,13 +18,13 @@ from sherlearn.errors import DatasetError
 from sherlearn.features import (
     ACTION_FEATURE,
     FEATURE_BY_KEY,
-    OBSERVATION_FEATURES,
     SAFETY_FEATURES,
     VISION_FEATURE,
     Feature,
+    fill_copies,
 )
 from sherlearn.record.mcap_schemas import LOG_FORMAT, LOGGED_OBSERVATION
-from sherlearn.record.spec import feature_mismatch
+from sherlearn.record.spec import feature_mismatch, legacy_state
 
 _MAGIC = b"\x89MCAP0\r\n"
 _FRAME_TOPICS = ("/observation", "/action", "/safety")
@@ -61,9 +61,7 @@ def _frame(obs: Mapping[str, Any], act: Mapping[str, Any],
         frame[f.key] = _vec(f, obs[f.key.removeprefix("observation.")])
     if (vision := obs.get("vision")) is not None:
         frame[VISION_FEATURE.key] = _vec(VISION_FEATURE, vision)
-    for f in OBSERVATION_FEATURES:
-        if (src := getattr(f, "copy_of", None)) is not None:
-            frame[f.key] = frame[src].copy()
+    fill_copies(frame)  # copy_of features; the state's sclera force (NaN in older logs)
     frame["action"] = _vec(ACTION_FEATURE, act)
     for f in SAFETY_FEATURES:
         frame[f.key] = _vec(f, saf[f.key.removeprefix("safety.")])
@@ -213,4 +211,6 @@ def feature_names_match(meta: Mapping[str, Any]) -> list[str]:
         want[VISION_FEATURE.key] = VISION_FEATURE.lerobot()
     # the log holds the float features; images and the per-episode condition string are not
     have = {k: v for k, v in feats.items() if v.get("dtype") not in ("video", "image", "string")}
+    if legacy_state(have):  # from before the state held the force: _frame fills it in
+        have = {**have, "observation.state": want["observation.state"]}
     return feature_mismatch(have, want)

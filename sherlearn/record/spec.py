@@ -6,7 +6,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from sherlearn.features import OPTIONAL, VISION_FEATURE, lerobot_features
+from sherlearn.features import (
+    LEGACY_STATE_DIM,
+    OPTIONAL,
+    STATE_NAMES,
+    VISION_FEATURE,
+    lerobot_features,
+)
 
 SIDECAR = "meta/sherlearn.json"
 SIDECAR_FORMAT = 1
@@ -56,6 +62,26 @@ def state_only(features: Mapping[str, Mapping[str, Any]]) -> bool:
     return not any(ft["dtype"] in ("image", "video") for ft in features.values())
 
 
+STATE_KEY = "observation.state"
+
+
+def legacy_state(features: Mapping[str, Mapping[str, Any]]) -> bool:
+    """The dataset's ``observation.state`` is the one from before the sclera force was appended
+    to it (:data:`sherlearn.features.LEGACY_STATE_DIM` elements, today's first ones, by name):
+    ``--resume`` goes on writing that prefix."""
+    ft = features.get(STATE_KEY)
+    if ft is None:
+        return False
+    _, shape, names = _norm_feature(ft)
+    return shape == (LEGACY_STATE_DIM,) and (names is None
+                                            or names == STATE_NAMES[:LEGACY_STATE_DIM])
+
+
+def legacy_state_feature() -> dict[str, Any]:
+    return {"dtype": "float32", "shape": (LEGACY_STATE_DIM,),
+            "names": list(STATE_NAMES[:LEGACY_STATE_DIM])}
+
+
 def without(feats: Mapping[str, Any], key: str) -> dict[str, Any]:
     return {k: v for k, v in feats.items() if k != key}
 
@@ -98,6 +124,9 @@ def resume_problems(info: Mapping[str, Any], fps: int, robot_type: str,
     # episodes go on without them (every other difference is refused)
     want = {k: v for k, v in want.items()
             if k in info["features"] or k not in RESUMABLE_WITHOUT}
+    if legacy_state(info["features"]) and STATE_KEY in want:
+        want[STATE_KEY] = {**legacy_state_feature(), "names": info["features"][STATE_KEY].get(
+            "names")}
     problems = []
     if int(info["fps"]) != int(fps):
         problems.append(f"fps: dataset {info['fps']}, asked {fps}")

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import DatasetError
+from sherlearn.features import LEGACY_STATE_DIM
 from sherlearn.params import CONTROL_RATE_HZ
 from sherlearn.record import files
 from sherlearn.record.commit import Commits
@@ -63,7 +64,9 @@ from sherlearn.record.spec import (
     LEROBOT_DEFAULT_KEYS,
     ONE_FILE_PER_EPISODE_MB,
     RESUMABLE_WITHOUT,
+    STATE_KEY,
     dataset_features,
+    legacy_state,
     resume_problems,
     state_only,
 )
@@ -112,6 +115,7 @@ class EpisodeWriter:
         self._held: list[dict[str, Any]] = []  # frames added while the dataset reopens
         self._all_features = dict(feats)
         self._drop = frozenset(RESUMABLE_WITHOUT - set(feats))  # optional features this dataset lacks
+        self._legacy_state = legacy_state(feats)  # its state is the older 29-element prefix
         self._broken = False  # a save failed half-way: lerobot's state is not the disk's
 
     # -------------------------------------------------------------- constructors
@@ -243,6 +247,8 @@ class EpisodeWriter:
         """Append one frame (every feature key, float32; images HWC uint8) to the episode."""
         if self._drop:
             frame = {k: v for k, v in frame.items() if k not in self._drop}
+        if self._legacy_state and len(frame.get(STATE_KEY, ())) > LEGACY_STATE_DIM:
+            frame = {**frame, STATE_KEY: frame[STATE_KEY][:LEGACY_STATE_DIM]}
         if CONDITION_KEY in self._all_features and CONDITION_KEY not in frame:
             frame = {**frame, CONDITION_KEY: ""}  # type: ignore[dict-item]  # filled at save
         if self._ds is None and self._next is not None and self._next.running():
