@@ -4,8 +4,9 @@ Two calls per control tick, on MuJoCo's own ``mjData`` arrays (no copies):
 
 - :func:`contacts`: the retina and pin penetration springs of ``SimPair`` (see the module
   docstring of :mod:`sherlearn.robot.sim.pair`), written to ``xfrc_applied`` for the next tick;
-- :func:`tool_frames` and :func:`fbg`: the tool-tip pose in each robot's base frame and the FBG
-  measurement model (bias, averaged noise, resolution);
+- :func:`sensors`: both tools' readings, with :func:`tool_frame` (the tool-tip pose in each
+  robot's base frame) and :func:`fbg` (the FBG measurement model: bias, averaged noise,
+  resolution), and the surgical plant's total sclera force;
 - :func:`port_forces` (surgical plant only, once per physics step): the stiffening,
   depth-dependent, viscoelastic lateral force of each port and the shaft's Dahl friction
   (``PortParams``), in ``qfrc_applied``.
@@ -111,10 +112,8 @@ def port_forces(qpos: Array, qfrc_applied: Array, port_q: IntArray, port_d: IntA
 
 
 @numba.njit(cache=True)
-def tool_frame(site_xpos: Array, site_xmat: Array, tip_site: int, base_pos: Array,
-               base_rot_t: Array) -> Array:
-    """(4, 4) tool-tip frame {B} in the robot's base frame {S}."""
-    pose = np.zeros((4, 4))
+def _tool_frame_into(pose: Array, site_xpos: Array, site_xmat: Array, tip_site: int,
+                     base_pos: Array, base_rot_t: Array) -> None:
     for i in range(3):
         for j in range(3):
             acc = 0.0
@@ -125,8 +124,30 @@ def tool_frame(site_xpos: Array, site_xmat: Array, tip_site: int, base_pos: Arra
         for k in range(3):
             acc += base_rot_t[i, k] * (site_xpos[tip_site, k] - base_pos[k])
         pose[i, 3] = acc
+    pose[3, 0] = pose[3, 1] = pose[3, 2] = 0.0
     pose[3, 3] = 1.0
+
+
+@numba.njit(cache=True)
+def tool_frame(site_xpos: Array, site_xmat: Array, tip_site: int, base_pos: Array,
+               base_rot_t: Array) -> Array:
+    """(4, 4) tool-tip frame {B} in the robot's base frame {S}."""
+    pose = np.zeros((4, 4))
+    _tool_frame_into(pose, site_xpos, site_xmat, tip_site, base_pos, base_rot_t)
     return pose
+
+
+@numba.njit(cache=True)
+def _fbg_into(out: Array, qfrc_passive: Array, port_dof: int, site_xmat: Array, tip_site: int,
+              tip_force_world: Array, bias: Array, noise: Array, noise_sd: float,
+              resolution: float) -> None:
+    out[0], out[1] = qfrc_passive[port_dof], qfrc_passive[port_dof + 1]
+    for j in range(3):  # rot^T f
+        out[2 + j] = (site_xmat[tip_site, j] * tip_force_world[0]
+                      + site_xmat[tip_site, 3 + j] * tip_force_world[1]
+                      + site_xmat[tip_site, 6 + j] * tip_force_world[2])
+    for i in range(5):
+        out[i] = np.round((out[i] + (bias[i] + noise_sd * noise[i])) / resolution) * resolution
 
 
 @numba.njit(cache=True)
@@ -136,14 +157,48 @@ def fbg(qfrc_passive: Array, port_dof: int, site_xmat: Array, tip_site: int,
     """(5,) FBG reading: sclera F_x, F_y then tip force, in {B}, with bias, averaged noise and
     resolution (round half to even, as numpy.round)."""
     out = np.empty(5)
-    out[0], out[1] = qfrc_passive[port_dof], qfrc_passive[port_dof + 1]
-    for j in range(3):  # rot^T f
-        out[2 + j] = (site_xmat[tip_site, j] * tip_force_world[0]
-                      + site_xmat[tip_site, 3 + j] * tip_force_world[1]
-                      + site_xmat[tip_site, 6 + j] * tip_force_world[2])
-    for i in range(5):
-        out[i] = np.round((out[i] + (bias[i] + noise_sd * noise[i])) / resolution) * resolution
+    _fbg_into(out, qfrc_passive, port_dof, site_xmat, tip_site, tip_force_world, bias, noise,
+              noise_sd, resolution)
     return out
+
+
+# Layout of one arm's row of sensors()'s output (READING_COLUMNS wide).
+R_Q, R_QD, R_POSE, R_SCLERA, R_TIP, R_DEPTH = 0, 5, 10, 26, 28, 31
+READING_COLUMNS = 32
+
+
+@numba.njit(cache=True)
+def sensors(site_xpos: Array, site_xmat: Array, qpos: Array, qvel: Array,
+            qfrc_passive: Array, idx: IntArray, arm_k: Array, port_force: Array,
+            sclera: Array, surgical: bool, tip_force: Array, noise: Array, k: Array,
+            fresh: bool, out: Array) -> None:
+    """Both tools' readings after a tick, one row of ``out`` (n_arms, READING_COLUMNS) per arm:
+    joint positions and velocities, the tip frame in {S} (:func:`tool_frame`, row-major), and
+    where ``fresh`` (a new FBG update) the FBG reading (:func:`fbg`) and the depth estimate.
+
+    ``idx`` (n_arms, 13) = qpos addresses (5), qvel addresses (5), tip site, insertion qpos
+    address, port dof; ``arm_k`` (n_arms, 17) = base position (3), base rotation transposed
+    (9, row-major), FBG bias (5); ``k`` = (noise sd, resolution, depth noise sd); ``noise``
+    (11,) standard normals (5 per tool, then the depth's, shared). ``surgical``: the sclera
+    force is the total lateral force, ``sclera`` (2 n_arms,) = damping (qfrc_passive) +
+    ``port_force``, written here first; otherwise the lateral slides' passive force."""
+    for arm in range(idx.shape[0]):
+        row = out[arm]
+        for j in range(5):
+            row[R_Q + j] = qpos[idx[arm, j]]
+            row[R_QD + j] = qvel[idx[arm, 5 + j]]
+        tip = idx[arm, 10]
+        _tool_frame_into(row[R_POSE:R_SCLERA].reshape((4, 4)), site_xpos, site_xmat, tip,
+                         arm_k[arm, 0:3], arm_k[arm, 3:12].reshape((3, 3)))
+        port = idx[arm, 12]
+        if surgical:
+            sclera[2 * arm] = qfrc_passive[port] + port_force[arm, 0]
+            sclera[2 * arm + 1] = qfrc_passive[port + 1] + port_force[arm, 1]
+        if fresh:
+            src, off = (sclera, 2 * arm) if surgical else (qfrc_passive, port)
+            _fbg_into(row[R_SCLERA:R_DEPTH], src, off, site_xmat, tip, tip_force[arm],
+                      arm_k[arm, 12:17], noise[5 * arm : 5 * arm + 5], k[0], k[1])
+            row[R_DEPTH] = qpos[idx[arm, 11]] + k[2] * noise[10]
 
 
 @numba.njit(cache=True)

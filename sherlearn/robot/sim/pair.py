@@ -45,6 +45,7 @@ from sherlearn.safety.command import SafeCommand, verify
 Array = NDArray[np.float64]
 VESSELS: tuple[str, ...] = ("red", "green", "blue", "yellow")
 HOME_Q = np.zeros(5)
+_NO_NOISE = np.zeros(11)  # kernel.sensors' noise argument between FBG updates (not read)
 
 
 def scene_path() -> Path:
@@ -118,7 +119,6 @@ class SimPair:
         }
         self.intersection_site = m.site("intersection").id
         self.rng = np.random.default_rng(0)
-        self._bias: dict[str, Array] = {a: np.zeros(5) for a in ARMS}
         self._tip_force = np.zeros((len(ARMS), 3))  # world frame, row per arm in ARMS order
         self._tip_sites = np.array([self.arms[a].tip_site for a in ARMS])
         self._tool_bodies = np.array([self.arms[a].tool_body for a in ARMS])
@@ -144,6 +144,14 @@ class SimPair:
                                  p.shaft_friction_n, p.presliding_m, p.static_friction_n,
                                  p.stribeck_velocity_mps, self.model.opt.timestep])
         self._sclera = np.zeros(2 * len(ARMS))  # surgical: lateral force per arm, ARMS order
+        # kernel.sensors' per-arm addresses and constants (base frame, FBG bias: set at reset)
+        self._sense_idx = np.array([[*a.qadr, *a.dadr, a.tip_site, a.ins_q, a.port_d]
+                                    for a in arms], dtype=np.intp)
+        self._sense_k = np.zeros((len(ARMS), 17))
+        sp = self.params.sensors
+        self._fbg_k = np.array([sp.raw_noise_n / math.sqrt(sp.samples_per_update),
+                                sp.resolution_n, sp.depth_noise_m])
+        self._ctrl_idx = np.concatenate([np.r_[a.act, a.act_ff] for a in arms])
         self.reset()
 
     def _apply_params(self) -> None:
@@ -181,8 +189,9 @@ class SimPair:
             d.qpos[a.qadr] = HOME_Q if q is None else q[arm]
             d.act[m.actuator_actadr[a.act]] = d.qpos[a.qadr]  # servo set-points = positions
         mujoco.mj_forward(m, d)
-        for a in self.arms.values():
+        for i, a in enumerate(self.arms.values()):
             a.cache_base(d)
+            self._sense_k[i, :12] = np.r_[a.base_pos, a.base_rot_t.reshape(-1)]
             tip, rot = d.site_xpos[a.tip_site], d.site_xmat[a.tip_site].reshape(3, 3)
             port_b = rot.T @ (d.site_xpos[a.port_site] - tip)
             d.qpos[a.ins_q] = -port_b[2]
@@ -192,10 +201,9 @@ class SimPair:
             self._port_state[:] = [[d.qpos[a.port_q], d.qpos[a.port_q + 1], 0.0, 0.0,
                                     d.qpos[a.ins_q], 0.0] for a in self.arms.values()]
             self._port_step()
-            self._sclera_update()
         sp = self.params.sensors
-        for arm in ARMS:
-            self._bias[arm] = np.asarray(self.rng.normal(0.0, sp.bias_sd_n, 5), dtype=float)
+        for i in range(len(ARMS)):  # each tool's FBG bias for this trial
+            self._sense_k[i, 12:] = self.rng.normal(0.0, sp.bias_sd_n, 5)
         self._tip_force[:] = 0.0
         self.time_s = 0.0
         self._stamp = -1.0
@@ -212,10 +220,8 @@ class SimPair:
     def _drive(self, qd: dict[str, Array]) -> None:
         """Servo joint velocities for one tick. Private: only :meth:`apply` calls it."""
         m, d = self.model, self.data
-        for arm, a in self.arms.items():
-            v = qd[arm]
-            d.ctrl[a.act] = v
-            d.ctrl[a.act_ff] = v
+        v = [qd[arm] for arm in ARMS]  # each arm's servo and feed-forward actuators
+        d.ctrl[self._ctrl_idx] = np.concatenate([v[0], v[0], v[1], v[1]])
         if self._surgical:
             args, fused = self._port_args(), substeps.fused_substeps()
             if fused is not None:
@@ -224,7 +230,6 @@ class SimPair:
                 for _ in range(self.params.sim.substeps):
                     kernel.port_forces(*args)
                     mujoco.mj_step(m, d)
-            self._sclera_update()
         else:
             mujoco.mj_step(m, d, nstep=self.params.sim.substeps)
         self.time_s += self.params.sim.control_dt_s
@@ -240,13 +245,6 @@ class SimPair:
     def _port_step(self) -> None:
         """Surgical port: lateral and shaft-friction forces for the next physics step."""
         kernel.port_forces(*self._port_args())
-
-    def _sclera_update(self) -> None:
-        """Surgical port: total lateral force of the last step (damping + applied), per arm."""
-        d = self.data
-        for i, a in enumerate(self.arms.values()):
-            self._sclera[2 * i : 2 * i + 2] = (d.qfrc_passive[a.port_d : a.port_d + 2]
-                                               + self._port_force[i, :2])
 
     # ------------------------------------------------------------------ contact model
     def _contacts(self) -> None:
@@ -278,27 +276,24 @@ class SimPair:
         return row
 
     def _read_sensors(self) -> None:
-        sp = self.params.sensors
-        d = self.data
-        period = 1.0 / sp.update_rate_hz
+        """Both arms' readings (:func:`kernel.sensors`; on the surgical plant it first takes the
+        last step's total lateral force, damping + applied, as the true sclera force)."""
+        d, period = self.data, 1.0 / self.params.sensors.update_rate_hz
         stamp = math.floor(self.time_s / period + 1e-9) * period
         fresh = stamp > self._stamp or not self._reading
-        if fresh:
-            sd = sp.raw_noise_n / math.sqrt(sp.samples_per_update)
-            z = self._noise()
-        for i, (arm, a) in enumerate(self.arms.items()):
-            pose = kernel.tool_frame(d.site_xpos, d.site_xmat, a.tip_site, a.base_pos,
-                                     a.base_rot_t)
-            q = d.qpos[a.qadr]
-            qd = d.qvel[a.dadr]
+        z = self._noise() if fresh else _NO_NOISE
+        out = np.empty((len(ARMS), kernel.READING_COLUMNS))
+        kernel.sensors(d.site_xpos, d.site_xmat, d.qpos, d.qvel, d.qfrc_passive,
+                       self._sense_idx, self._sense_k, self._port_force, self._sclera,
+                       self._surgical, self._tip_force, z, self._fbg_k, fresh, out)
+        for arm, row in zip(ARMS, out, strict=True):
+            q, qd = row[kernel.R_Q : kernel.R_QD], row[kernel.R_QD : kernel.R_POSE]
+            pose = row[kernel.R_POSE : kernel.R_SCLERA].reshape(4, 4)
             if fresh:
-                src, off = (self._sclera, 2 * i) if self._surgical else (d.qfrc_passive, a.port_d)
-                meas = kernel.fbg(src, off, d.site_xmat, a.tip_site,
-                                  self._tip_force[i], self._bias[arm], z[5 * i : 5 * i + 5], sd,
-                                  sp.resolution_n)
-                depth = float(d.qpos[a.ins_q]) + sp.depth_noise_m * float(z[10])
-                self._reading[arm] = ArmReading(q, qd, pose, meas[:2], meas[2:], depth, stamp,
-                                                self.time_s, stamp)
+                self._reading[arm] = ArmReading(
+                    q, qd, pose, row[kernel.R_SCLERA : kernel.R_TIP],
+                    row[kernel.R_TIP : kernel.R_DEPTH], float(row[kernel.R_DEPTH]), stamp,
+                    self.time_s, stamp)
             else:
                 old = self._reading[arm]
                 self._reading[arm] = ArmReading(q, qd, pose, old.sclera_force, old.tip_force,
@@ -348,14 +343,19 @@ class SimPair:
         """Ground truth after the last tick (cached until the next one)."""
         if self._truth is not None:
             return self._truth
-        d = self.data
+        d, sclera = self.data, self._sclera
         qe = d.qpos[self.eye_qadr : self.eye_qadr + 3]
+        if self._surgical:
+            force = {a: sclera[2 * i : 2 * i + 2].copy() for i, a in enumerate(ARMS)}
+        else:
+            force = {a: d.qfrc_passive[p : p + 2].copy() for a, p in zip(ARMS, self._port_ds,
+                                                                         strict=True)}
         self._truth = Truth(
-            sclera_force={a: self.true_sclera_force(a) for a in ARMS},
+            sclera_force=force,
             tip_world={a: d.site_xpos[self.arms[a].tip_site].copy() for a in ARMS},
             retina_penetration=self._retina_pen,
             pin_penetration=self._pin_pen.copy(),
-            eye_rotation_rad=float(np.linalg.norm(qe)),
+            eye_rotation_rad=math.sqrt(float(qe.dot(qe))),  # np.linalg.norm's own arithmetic
         )
         return self._truth
 
