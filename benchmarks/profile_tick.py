@@ -24,7 +24,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import machine, timed_episodes  # noqa: E402
 
-PHYSICS = "physics (mj_step x10; v1 + port model)"
+PHYSICS = "physics (mj_step x10 [+ ports])"
 
 
 def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -32,6 +32,7 @@ from sherlearn.env.layout import (
     VesselLayout,
     generate_layout,
     planned_rotation,
+    polar_angle,
     view_angle,
 )
 from sherlearn.env.task import (
@@ -42,7 +43,7 @@ from sherlearn.env.task import (
     VesselTrial,
     vessel_order_text,
 )
-from sherlearn.params import EyeParams
+from sherlearn.params import ARMS, EyeParams
 from sherlearn.robot.sim.pair import VESSELS, SimPair, Truth
 
 V1_TIME_LIMIT_S = 120.0
@@ -127,14 +128,15 @@ class ViewTrial(VesselTrial):
         s.max_eye_rotation_rad = max(s.max_eye_rotation_rad, truth.eye_rotation_rad)
         wp = self._contact_and_tracking(truth, depth_right_m, tip, rot, ev)
         if s.index < len(s.waypoints):
-            off = tip - rot @ wp.eye_pos
+            target = rot @ wp.eye_pos  # world; polar_angle(target) is view_angle(rot, eye_pos)
+            off = tip - target
             reached = math.sqrt(float(off @ off)) < REACH_TOL_M
             if wp.is_pin:
                 reached = wp.vessel in s.pins_touched
                 if not reached and truth.pin_penetration[VESSELS.index(wp.vessel)] > 0.0:
                     s.view_blocked_ticks += 1  # touching its pin, but out of view
                     ev["out_of_view"] = 1.0
-            elif reached and not self.in_view(rot, wp.eye_pos):
+            elif reached and not polar_angle(target) <= self.half_angle:
                 s.view_blocked_ticks += 1
                 ev["out_of_view"] = 1.0
                 reached = False
@@ -183,11 +185,25 @@ class SimTaskV1(SimTask):
         return self.trial.view_rotation_needed(margin_rad)
 
     def report(self) -> dict[str, Any]:
-        out = super().report()
-        trial, st = self.trial, self.trial.state
+        """:meth:`SimTask.report`'s keys, then v1's: computed together (it runs every tick), the
+        current target's world position serving both the relative target and the view angle;
+        the same numbers as ``SimTask.report`` (tests/test_tick_fast_paths.py holds them equal)."""
+        trial, st, sim = self.trial, self.trial.state, self.sim
+        truth, right = sim.truth(), sim.reading("right")
         wp = trial.current()
-        angle = view_angle(trial.eye_rotation(), wp.eye_pos)
-        out.update({
+        target = trial.eye_rotation() @ wp.eye_pos  # trial.target_world()
+        angle = polar_angle(target)  # view_angle(eye_rotation, wp.eye_pos)
+        tip_f = sim.tip_force_world("right")
+        return {
+            "time_s": sim.time_s, "order": st.order, "task": self._text,
+            "target_rel_m": sim.world_to_base("right", target) - right.tip_pose[:3, 3],
+            "is_pin": float(wp.is_pin), "progress": st.done_fraction, "success": st.success,
+            "returned": st.returned, "left_eye": st.left_eye,
+            "pins_touched": tuple(st.pins_touched), "retina_contacts": st.retina_contacts,
+            "tracking_error_m": st.tracking_error_m[-1] if st.tracking_error_m else None,
+            "true_sclera_force": np.concatenate([truth.sclera_force[a] for a in ARMS]),
+            "tip_force_norm": math.sqrt(float(tip_f.dot(tip_f))),  # np.linalg.norm's arithmetic
+            "eye_rotation_rad": truth.eye_rotation_rad,
             "version": "v1",
             "target_in_view": bool(angle <= trial.half_angle),
             "target_view_angle_rad": angle,
@@ -197,5 +213,4 @@ class SimTaskV1(SimTask):
             "pins_out_of_view": tuple(st.pins_out_of_view),
             "view_blocked_ticks": st.view_blocked_ticks,
             "max_eye_rotation_rad": st.max_eye_rotation_rad,
-        })
-        return out
+        }
