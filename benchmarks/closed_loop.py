@@ -11,6 +11,13 @@ Peers in the same run:
     exists (it pins mujoco<3.9 and cannot share ours): ``bash benchmarks/setup_peers.sh``.
 Target (DESIGN.md section 6): >= 100x real time on one core.
 
+Each rate is printed twice: by the wall clock, and by the CPU time of the process that runs it
+(``time.process_time``, all its threads: the vision step's renderer draws on threads of its own;
+gym-aloha's worker reports its own). On a shared machine (2 cores, tests running beside) the wall
+clock also counts the time the scheduler gives to other processes, which lands on whichever world
+happens to run then; the CPU time does not, so its ratios are the steadier (cache and memory
+contention still count in both).
+
 Also printed, the ceiling that physics and the safety layer alone put on any closed loop with this
 model: 10 bare ``mj_step`` + one mean safety-layer tick (both arms, replaying this trial's
 inputs, ``safety_latency.py``), nothing else (no sensors, task, observation or gym API).
@@ -32,7 +39,7 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import line, machine, timed_episodes  # noqa: E402
+from _common import line, machine  # noqa: E402
 
 from sherlearn.params import CONTROL_DT_S, PHYSICS_DT_S  # noqa: E402
 
@@ -48,7 +55,7 @@ class Aloha:
 
     def __init__(self) -> None:
         self.proc: subprocess.Popen[str] | None = None
-        self.steps, self.seconds, self.control_hz = 0, 0.0, float("nan")
+        self.steps, self.seconds, self.cpu_seconds, self.control_hz = 0, 0.0, 0.0, float("nan")
         # stderr to a file, not a pipe: a pipe nobody reads fills up with the worker's
         # warnings and blocks it
         self._stderr = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 - closed in close()
@@ -84,12 +91,14 @@ class Aloha:
             return
         self.steps += out["steps"]
         self.seconds += out["seconds"]
+        self.cpu_seconds += out["cpu_seconds"]
         self.control_hz = out["control_hz"]
 
     def rate(self) -> dict[str, float] | None:
         if not self.seconds:
             return None
-        return {"steps_per_s": self.steps / self.seconds, "control_hz": self.control_hz}
+        return {"steps_per_s": self.steps / self.seconds,
+                "steps_per_cpu_s": self.steps / self.cpu_seconds, "control_hz": self.control_hz}
 
     def close(self) -> None:
         if self.proc is not None:
@@ -116,10 +125,36 @@ def _worlds() -> list[tuple[str, Any, Any]]:
             ("v1+vision", v1_vision, expert)]
 
 
+def timed_episodes(env: Any, policy: Any, seeds: range) -> tuple[int, float, float]:
+    """_common.timed_episodes with both clocks: (ticks, wall seconds, process CPU seconds
+    inside env.step); the policy's own time is left out."""
+    reset = getattr(policy, "reset", None)
+    before = getattr(policy, "before_step", None)
+    ticks, wall, cpu = 0, 0.0, 0.0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        if callable(reset):
+            reset()
+        while True:
+            if callable(before):
+                before(env)
+            act = policy(obs)
+            c0 = time.process_time()  # the wall clock inside, as _common.timed_episodes
+            t0 = time.perf_counter()
+            obs, _, term, trunc, _ = env.step(act)
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            ticks += 1
+            if term or trunc:
+                break
+    return ticks, wall, cpu
+
+
 def in_turns(episodes: int = 3, chunk_s: float = 1.0
-             ) -> tuple[dict[str, tuple[float, float]], float, dict[str, float] | None]:
-    """({world: (closed-loop ticks/s, real-time factor)}, bare mj_step steps/s, gym-aloha's
-    rate), timed in turns: one episode of each world, ``chunk_s`` of bare ``mj_step``,
+             ) -> tuple[dict[str, tuple[float, float]], tuple[float, float],
+                        dict[str, float] | None]:
+    """({world: (closed-loop ticks/s by the wall clock, by CPU time)}, bare mj_step steps/s by
+    each clock, gym-aloha's rates), timed in turns: one episode of each world, ``chunk_s`` of bare ``mj_step``,
     ``chunk_s`` of gym-aloha, and again; a shared machine's drifting speed then weighs on all
     alike."""
     from sherlearn.robot.sim.pair import SimPair
@@ -132,27 +167,24 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
         for _ in range(200):
             obs, *_ = env.step(pol(obs))
     peer = Aloha()  # returns once the worker is set up
-    tally = {label: [0, 0.0] for label, _, _ in worlds}
-    steps, bare = 0, 0.0
+    tally = {label: [0.0, 0.0, 0.0] for label, _, _ in worlds}
+    steps, bare, bare_cpu = 0, 0.0, 0.0
     try:
         for seed in range(episodes):
             for label, env, pol in worlds:
-                n, s = timed_episodes(env, pol, range(seed, seed + 1))
-                tally[label][0] += n
-                tally[label][1] += s
-            t0 = time.perf_counter()
+                for k, x in enumerate(timed_episodes(env, pol, range(seed, seed + 1))):
+                    tally[label][k] += x
+            t0, c0 = time.perf_counter(), time.process_time()
             while time.perf_counter() - t0 < chunk_s:
                 mujoco.mj_step(m, d, nstep=1000)
                 steps += 1000
+            bare_cpu += time.process_time() - c0
             bare += time.perf_counter() - t0
             peer.chunk(chunk_s)
     finally:
         peer.close()
-    rates = {}
-    for label, env, _ in worlds:
-        rate = tally[label][0] / tally[label][1]
-        rates[label] = (rate, rate * env.control_dt_s)
-    return rates, steps / bare, peer.rate()
+    rates = {label: (n / wall, n / cpu) for label, (n, wall, cpu) in tally.items()}
+    return rates, (steps / bare, steps / bare_cpu), peer.rate()
 
 
 ALOHA_SNIPPET = r"""
@@ -175,7 +207,7 @@ n_sub = env._n_sub_steps
 print(json.dumps({"ready": True}), flush=True)
 for request in sys.stdin:  # one timed chunk per line: its length in seconds
     seconds = float(request)
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:  # as control.Environment.step, no images
         task.before_step(a, physics)
         physics.step(n_sub)
@@ -183,32 +215,40 @@ for request in sys.stdin:  # one timed chunk per line: its length in seconds
         task.get_reward(physics)
         n += 1
     print(json.dumps({"steps": n, "seconds": time.perf_counter() - t0,
-                      "control_hz": 1.0 / DT}), flush=True)
+                      "cpu_seconds": time.process_time() - c0, "control_hz": 1.0 / DT}),
+          flush=True)
 """
 
 
 def main() -> int:
     print(f"machine: {machine()}")
-    rates, steps, peer = in_turns()
-    limit = steps / SUBSTEPS
-    for world, (rate, rtf) in rates.items():
+    rates, (steps, steps_cpu), peer = in_turns()
+    dt = CONTROL_DT_S
+    for world, (rate, rate_cpu) in rates.items():
         print(f"closed loop {world}: {rate:.0f} ticks/s ({1e6 / rate:.0f} us per tick), "
-              f"real-time factor {rtf:.1f}x (target >= 100x)")
+              f"real-time factor {rate * dt:.1f}x (target >= 100x); by CPU time "
+              f"{1e6 / rate_cpu:.0f} us per tick, {rate_cpu * dt:.1f}x")
         print(line(f"{world} closed-loop ticks/s vs bare mj_step on our model ({SUBSTEPS} "
-                   "substeps/tick)", rate, limit, "ticks/s", f"mj_step {steps:.0f}/s"))
+                   "substeps/tick)", rate, steps / SUBSTEPS, "ticks/s", f"mj_step {steps:.0f}/s"))
         if peer is None:
             print("gym-aloha peer not set up (bash benchmarks/setup_peers.sh)")
         else:
-            print(line(f"{world} real-time factor vs gym-aloha physics-only", rtf,
-                       peer["steps_per_s"] / peer["control_hz"], "x real time",
+            hz = peer["control_hz"]
+            print(line(f"{world} real-time factor vs gym-aloha physics-only", rate * dt,
+                       peer["steps_per_s"] / hz, "x real time", "gym-aloha insertion"))
+            print(line(f"{world} real-time factor vs gym-aloha physics-only, by CPU time",
+                       rate_cpu * dt, peer["steps_per_cpu_s"] / hz, "x real time per CPU s",
                        "gym-aloha insertion"))
-        print(line(f"{world} real-time factor vs target", rtf, 100.0, "x",
+        print(line(f"{world} real-time factor vs target", rate * dt, 100.0, "x",
                    "DESIGN.md target 100x"))
-    (r0, _), (r1, _), (rv, _) = rates["v0"], rates["v1"], rates["v1+vision"]
+    (r0, c0), (r1, c1), (rv, cv) = rates["v0"], rates["v1"], rates["v1+vision"]
     print(f"cost of v1 (surgical port, layouts, view rule) beside v0: "
-          f"{1e6 * (1 / r1 - 1 / r0):+.0f} us per tick ({100 * (r0 / r1 - 1):+.0f} %)")
+          f"{1e6 * (1 / r1 - 1 / r0):+.0f} us per tick ({100 * (r0 / r1 - 1):+.0f} %); by CPU "
+          f"time {1e6 * (1 / c1 - 1 / c0):+.0f} us ({100 * (c0 / c1 - 1):+.0f} %)")
     print(f"cost of v1's vision step (25 Hz microscope frame, detector, tracker) beside v1: "
-          f"{1e6 * (1 / rv - 1 / r1):+.0f} us per tick ({100 * (r1 / rv - 1):+.0f} %)")
+          f"{1e6 * (1 / rv - 1 / r1):+.0f} us per tick ({100 * (r1 / rv - 1):+.0f} %); by CPU "
+          f"time {1e6 * (1 / cv - 1 / c1):+.0f} us ({100 * (c1 / cv - 1):+.0f} %)")
+    print(f"bare mj_step: {steps:.0f}/s by the wall clock, {steps_cpu:.0f}/s by CPU time")
     from safety_latency import record_inputs, time_layer
 
     safety_s = float(np.mean(time_layer(record_inputs(), repeats=2)))
