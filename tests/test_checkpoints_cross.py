@@ -49,6 +49,10 @@ def trained(demos: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, 
         assert main(["train", "--dataset", str(demos), "--policy", kind, "--output", str(folder),
                      *TINY]) == 0
         out[kind] = folder
+    folder = tmp_path_factory.mktemp("ckpt") / "diffusion_q"  # lerobot's QUANTILES action
+    assert main(["train", "--dataset", str(demos), "--policy", "diffusion", "--output",
+                 str(folder), "--action-norm", "quantiles", *TINY]) == 0
+    out["diffusion_q"] = folder
     return out
 
 
@@ -96,11 +100,20 @@ def _same_actions(a: Any, b: Any, reset_a: Any, reset_b: Any, steps: int = 6) ->
     return worst
 
 
-@pytest.mark.parametrize("kind", ["act", "diffusion"])
-def test_sherlearn_checkpoint_loads_with_lerobots_from_pretrained(trained: dict[str, Path],
-                                                                 kind: str) -> None:
-    folder = trained[kind]
-    assert json.loads((folder / "config.json").read_text())["type"] == kind
+@pytest.mark.parametrize("name", ["act", "diffusion", "diffusion_q"])
+def test_sherlearn_checkpoint_loads_with_lerobots_from_pretrained(demos: Path,
+                                                                 trained: dict[str, Path],
+                                                                 name: str) -> None:
+    folder, kind = trained[name], name.removesuffix("_q")
+    cfg = json.loads((folder / "config.json").read_text())
+    assert cfg["type"] == kind
+    if name == "diffusion_q":  # lerobot's own mode, on the dataset's q01 / q99
+        assert cfg["normalization_mapping"]["ACTION"] == "QUANTILES"
+        got = load_file(str(folder / "policy_postprocessor_step_0_unnormalizer_processor"
+                                     ".safetensors"))
+        want = json.loads((demos / "meta" / "stats.json").read_text())["action"]
+        for q in ("q01", "q99"):  # ours carry a 1e-5 eps on the half-range
+            np.testing.assert_allclose(got[f"action.{q}"].numpy(), want[q], rtol=0, atol=2e-5)
     theirs = _lerobot_class(kind).from_pretrained(folder)
     ours = load_policy(folder)
     assert ours.kind == kind

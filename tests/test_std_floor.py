@@ -78,3 +78,13 @@ def test_rl_refuses_the_supervised_input_flags(tmp_path: Path,
                          *flags]) == 2
         err = capsys.readouterr().err
         assert f"{flags[0]}: only bc, act and diffusion read them" in err, err
+
+
+def test_action_norm_is_lerobots_and_refused_elsewhere(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """``--action-norm`` sets a lerobot policy's action mode; bc and the RL kinds refuse it."""
+    for policy in ("bc", "sac"):
+        assert cli.main(["train", "--policy", policy, "--dataset", str(tmp_path), "--output",
+                         str(tmp_path / policy), "--action-norm", "quantiles"]) == 2
+        err = capsys.readouterr().err
+        assert "--action-norm: only lerobot's act and diffusion take it" in err, err

@@ -95,6 +95,11 @@ def _supervised_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--temporal-ensemble", type=nonnegative_float, default=None, metavar="COEFF",
                    help="act: query every tick and average the overlapping chunks with weights "
                    "exp(-COEFF i) (ACT's temporal ensembling; the paper uses 0.01)")
+    p.add_argument("--action-norm", choices=("quantiles", "min_max", "mean_std"), default=None,
+                   help="act/diffusion: how the action is normalised (lerobot's modes; default "
+                   "act mean_std, diffusion min_max). quantiles: on its 1st-99th percentiles, "
+                   "so rare large commands do not squeeze the rest into a sliver of diffusion's "
+                   "[-1, 1] (beyond them its samples are clipped)")
     p.add_argument("--fps", type=positive_int, default=None,
                    help="train on the dataset subsampled to this rate (default: as recorded)")
     p.add_argument("--images", action="store_true",
@@ -144,6 +149,9 @@ def _check(args: argparse.Namespace) -> None:
                           "it: pass one of them")
     given = [f for f, on in (("--add-input", args.add_input), ("--std-floor", args.std_floor),
                              ("--privileged", args.privileged)) if on]
+    if args.action_norm is not None and args.policy not in ("act", "diffusion"):
+        raise ConfigError(f"--action-norm: only lerobot's act and diffusion take it, not "
+                          f"--policy {args.policy}")
     if args.policy not in SUPERVISED_KINDS and given:
         raise ConfigError(f"{', '.join(given)}: only bc, act and diffusion read them; "
                           f"--policy {args.policy} trains on the environment's observation")
@@ -194,7 +202,8 @@ def run(args: argparse.Namespace) -> int:
     if args.policy in SUPERVISED_KINDS:
         from sherlearn.train.supervised import train_supervised
 
-        model = ModelOptions(args.chunk, args.n_action_steps, args.images, args.temporal_ensemble)
+        model = ModelOptions(args.chunk, args.n_action_steps, args.images, args.temporal_ensemble,
+                             args.action_norm)
         res: Any = train_supervised(args.policy, args.dataset, args.output, train_config(args),
                                     model, args.fps, args.resume, not args.no_progress,
                                     privileged=args.privileged,

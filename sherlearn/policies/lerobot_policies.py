@@ -35,6 +35,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from sherlearn.errors import ConfigError
 from sherlearn.policies.checkpoint import Normalizer
 from sherlearn.policies.specs import ACTION_KEY
 
@@ -73,29 +74,38 @@ def lerobot_config(kind: str, shapes: dict[str, tuple[int, ...]], overrides: dic
                  else FeatureType.VISUAL)  # a camera: (C, H, W)
         inputs[key] = PolicyFeature(type=ftype, shape=tuple(shape))
     outputs = {ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=tuple(shapes[ACTION_KEY]))}
+    over = dict(overrides)
     common = {"input_features": inputs, "output_features": outputs, "device": "cpu",
-              "push_to_hub": False, "normalization_mapping": _norm_mapping(kind)}
+              "push_to_hub": False,
+              "normalization_mapping": _norm_mapping(kind, over.pop("normalization_mapping", None))}
     if kind == "act":
         from lerobot.policies.act.configuration_act import ACTConfig
 
-        return ACTConfig(**common, **overrides)
+        return ACTConfig(**common, **over)
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
-    over = dict(overrides)
     over["down_dims"] = tuple(over["down_dims"])
     if over.get("crop_shape") is not None:  # --images: JSON's list, lerobot's tuple
         over["crop_shape"] = tuple(over["crop_shape"])
     return DiffusionConfig(**common, **over)
 
 
-def _norm_mapping(kind: str) -> dict[str, Any]:
+def _norm_mapping(kind: str, over: dict[str, str] | None = None) -> dict[str, Any]:
     """lerobot's modes per feature type, ENV included (lerobot's own defaults leave the
-    environment state unnormalised; ours normalises the sclera force as the state)."""
+    environment state unnormalised; ours normalises the sclera force as the state); ``over``:
+    modes by name replacing the defaults (``train --action-norm quantiles``: ``{"ACTION":
+    "QUANTILES"}``)."""
     from lerobot.configs.types import NormalizationMode
 
     low_dim = NormalizationMode.MEAN_STD if kind == "act" else NormalizationMode.MIN_MAX
-    return {"VISUAL": NormalizationMode.MEAN_STD, "STATE": low_dim, "ENV": low_dim,
-            "ACTION": low_dim}
+    modes = {"VISUAL": NormalizationMode.MEAN_STD, "STATE": low_dim, "ENV": low_dim,
+             "ACTION": low_dim}
+    modes.update({k: NormalizationMode(v) for k, v in (over or {}).items()})
+    return modes
+
+
+def _ftype(key: str) -> str:
+    return "ACTION" if key == ACTION_KEY else "ENV" if key == ENV_STATE else "STATE"
 
 
 def _policy_class(kind: str) -> Any:
@@ -116,15 +126,27 @@ def _policy_class(kind: str) -> Any:
     return DiffusionPolicy
 
 
-def _norm_stats(kind: str, stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """lerobot's modes as mean/std: ACT MEAN_STD; diffusion MIN_MAX (state, action) to [-1, 1]."""
+def _norm_stats(modes: dict[str, Any], stats: dict[str, dict[str, Any]]
+                ) -> dict[str, dict[str, Any]]:
+    """lerobot's modes as mean/std: MEAN_STD as it is (ACT's default); MIN_MAX (diffusion's
+    state and action) the mid-range and half-range, [min, max] -> [-1, 1]; QUANTILES the same
+    on [q01, q99] (its 1st and 99th percentiles: ``--action-norm quantiles``)."""
+    from lerobot.configs.types import NormalizationMode
+
     out = {}
     for key, st in stats.items():
-        if kind == "diffusion" and not is_image(key):
-            lo, hi = np.asarray(st["min"]), np.asarray(st["max"])
-            out[key] = {"mean": (hi + lo) / 2, "std": (hi - lo) / 2}
-        else:
+        mode = NormalizationMode.MEAN_STD if is_image(key) else modes[_ftype(key)]
+        lo_hi = {NormalizationMode.MIN_MAX: ("min", "max"),
+                 NormalizationMode.QUANTILES: ("q01", "q99")}.get(mode)
+        if lo_hi is None:
             out[key] = {"mean": st["mean"], "std": st["std"]}
+            continue
+        if lo_hi[0] not in st or lo_hi[1] not in st:
+            raise ConfigError(f"{key}: {mode.value} normalisation needs its {lo_hi[0]} and "
+                              f"{lo_hi[1]} statistics, which the dataset's meta/stats.json "
+                              "lacks (lerobot's augment_dataset_quantile_stats.py adds them)")
+        lo, hi = np.asarray(st[lo_hi[0]]), np.asarray(st[lo_hi[1]])
+        out[key] = {"mean": (hi + lo) / 2, "std": (hi - lo) / 2}
     return out
 
 
@@ -138,7 +160,8 @@ class LerobotModule(nn.Module):
         self.policy = _policy_class(kind)(lr_config)
         # a camera is normalised per channel: its (C,) statistics
         flat = {k: int(s[0]) if is_image(k) else int(np.prod(s)) for k, s in shapes.items()}
-        self.norm = Normalizer(stats=_norm_stats(kind, stats) if stats else None, shapes=flat)
+        modes = self.policy.config.normalization_mapping
+        self.norm = Normalizer(stats=_norm_stats(modes, stats) if stats else None, shapes=flat)
         self.keys = [k for k in flat if k != ACTION_KEY and not is_image(k)]
         self.image_keys = [k for k in flat if is_image(k)]
 
@@ -158,7 +181,8 @@ class LerobotModule(nn.Module):
         Ours: ``(x - m) / (s + e)`` and ``x (s + e) + m`` (``e`` = 1e-5). lerobot's MEAN_STD
         divides by ``std + 1e-8`` and multiplies back by ``std``: std = s + e - 1e-8 for the
         inputs, s + e for the action. Its MIN_MAX, ``2 (x - min) / (max - min) - 1``, is ours with
-        min, max = m -/+ (s + e) (m and s being the mid-range and half-range here)."""
+        min, max = m -/+ (s + e) (m and s being the mid-range and half-range here); its
+        QUANTILES the same formula on q01, q99."""
         from lerobot.configs.types import NormalizationMode
 
         lr_eps = 1e-8  # lerobot's NormalizerProcessorStep default
@@ -169,9 +193,11 @@ class LerobotModule(nn.Module):
             out[key] = {"mean": mean[:, None, None], "std": std[:, None, None] - lr_eps}
         for key in (*self.keys, ACTION_KEY):
             mean, half = self.norm.mean(key), self.norm.std(key)  # std() includes our eps
-            ftype = "ACTION" if key == ACTION_KEY else "ENV" if key == ENV_STATE else "STATE"
-            if modes[ftype] == NormalizationMode.MIN_MAX:
+            mode = modes[_ftype(key)]
+            if mode == NormalizationMode.MIN_MAX:
                 out[key] = {"min": mean - half, "max": mean + half}
+            elif mode == NormalizationMode.QUANTILES:
+                out[key] = {"q01": mean - half, "q99": mean + half}
             else:
                 out[key] = {"mean": mean, "std": half if key == ACTION_KEY else half - lr_eps}
         return {k: {s: v.detach().clone() for s, v in st.items()} for k, st in out.items()}

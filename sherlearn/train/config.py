@@ -83,6 +83,7 @@ class ModelOptions:
     n_action_steps: int | None = None  # actions executed before replanning
     images: bool = False  # act/diffusion: the dataset's camera features too
     temporal_ensemble: float | None = None  # act: ACT's temporal ensembling coefficient
+    action_norm: str | None = None  # act/diffusion: lerobot's mode for the action (quantiles)
 
 
 @dataclass(frozen=True)

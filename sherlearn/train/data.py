@@ -175,7 +175,8 @@ def load_columns(root: str | Path, keys: Sequence[str] = (*DEFAULT_INPUTS, ACTIO
         if st is None:
             raise DatasetError(f"dataset {root} has no statistics for {k} (meta/stats.json)")
         stats[k] = {s: np.asarray(st[s], dtype=np.float32).reshape(-1)
-                    for s in ("mean", "std", "min", "max")}
+                    for s in ("mean", "std", "min", "max", "q01", "q99")
+                    if s in st or s in ("mean", "std", "min", "max")}
     image_keys = tuple(k for k, f in feats.items() if f.get("dtype") in ("image", "video"))
     return Columns(arrays, ep, start, end, stats, specs, int(ds.fps), str(root), image_keys)
 

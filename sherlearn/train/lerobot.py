@@ -32,6 +32,8 @@ from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
 from sherlearn.train.data import Columns, window
 from sherlearn.train.frames import Frames
 
+ACTION_NORMS = {"quantiles": "QUANTILES", "min_max": "MIN_MAX", "mean_std": "MEAN_STD"}
+"""``train --action-norm``: lerobot's normalisation modes for the action."""
 CROP_FRACTION = 0.875  # diffusion's crop of a camera frame (lerobot's PushT: 84 of 96 px)
 
 
@@ -48,9 +50,16 @@ class LerobotLearner:
     @classmethod
     def create(cls, kind: str, columns: Columns, chunk: int | None = None,
                n_action_steps: int | None = None, images: bool = False,
-               temporal_ensemble: float | None = None) -> LerobotLearner:
+               temporal_ensemble: float | None = None, action_norm: str | None = None
+               ) -> LerobotLearner:
+        """``action_norm``: ``"quantiles"``: the action normalised on its 1st-99th percentiles
+        (lerobot's QUANTILES) instead of the kind's default (ACT mean/std, diffusion min/max)."""
         frames = _camera_frames(columns) if images else None
         over = dict(ACT_DEFAULTS if kind == "act" else DIFFUSION_DEFAULTS)
+        if action_norm is not None:
+            if action_norm not in ACTION_NORMS:
+                raise ConfigError(f"--action-norm {action_norm!r}: one of {', '.join(ACTION_NORMS)}")
+            over["normalization_mapping"] = {"ACTION": ACTION_NORMS[action_norm]}
         size_key = "chunk_size" if kind == "act" else "horizon"
         if chunk:
             over[size_key] = chunk

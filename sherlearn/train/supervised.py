@@ -98,7 +98,8 @@ def make_learner(kind: str, cols: Columns, model: ModelOptions) -> Any:
 
     return LerobotLearner.create(kind, cols, chunk=model.chunk,
                                  n_action_steps=model.n_action_steps, images=model.images,
-                                 temporal_ensemble=model.temporal_ensemble)
+                                 temporal_ensemble=model.temporal_ensemble,
+                                 action_norm=model.action_norm)
 
 
 def train_supervised(kind: str, dataset: str | Path, output: str | Path, cfg: TrainConfig,
