@@ -183,6 +183,8 @@ def in_turns(episodes: int = 3, chunk_s: float = 1.0
             peer.chunk(chunk_s)
     finally:
         peer.close()
+    print("ticks timed: " + ", ".join(f"{label} {n:.0f} in {wall:.2f} s"
+                                      for label, (n, wall, _) in tally.items()))
     rates = {label: (n / wall, n / cpu) for label, (n, wall, cpu) in tally.items()}
     return rates, (steps / bare, steps / bare_cpu), peer.rate()
 
