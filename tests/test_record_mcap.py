@@ -153,15 +153,14 @@ def test_non_finite_values_are_null_and_read_back_as_nan(tmp_path: Path) -> None
     as NaN; finite float32 values come back exactly."""
     from mcap.reader import make_reader
 
-    from sherlearn.features import FEATURES
+    from sherlearn.features import FEATURES, fill_copies
     from sherlearn.record.mcap_log import SessionLog
 
     rng = np.random.default_rng(3)
     frame = {f.key: rng.standard_normal(f.dim).astype(np.float32) for f in FEATURES}
     frame["observation.sclera_force"][1] = np.nan
-    for f in FEATURES:  # a feature that copies another (a name lerobot reads) is rebuilt
-        if getattr(f, "copy_of", None) is not None:
-            frame[f.key] = frame[f.copy_of].copy()
+    # a feature that copies another (a name lerobot reads, the state's sclera force) is rebuilt
+    frame = fill_copies(frame)
     frame["observation.state"][0] = np.inf
     frame["safety.applied_joint_velocity"][9] = -np.inf
     path = tmp_path / "nan.mcap"
