@@ -88,3 +88,27 @@ def test_action_norm_is_lerobots_and_refused_elsewhere(tmp_path: Path,
                          str(tmp_path / policy), "--action-norm", "quantiles"]) == 2
         err = capsys.readouterr().err
         assert "--action-norm: only lerobot's act and diffusion take it" in err, err
+
+
+def test_resume_refuses_other_inputs_or_action_norm(data: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """``--resume`` with other --add-input / --privileged / --action-norm than the checkpoint's
+    is refused before anything is built; the same flags continue it."""
+    bc = tmp_path / "bc"
+    extra = ["--add-input", "observation.joint_velocity"]
+    base = ["train", "--dataset", str(data), "--policy", "bc", "--output", str(bc), *TINY]
+    assert cli.main([*base, *extra]) == 0
+    for flags, needle in (([], "--add-input none, the checkpoint ['observation.joint_velocity']"),
+                          ([*extra, "--privileged"], "--privileged given")):
+        assert cli.main([*base, "--resume", "--steps", "4", *flags]) == 2
+        err = capsys.readouterr().err
+        assert "--resume:" in err and needle in err, err
+    assert cli.main([*base, "--resume", "--steps", "4", *extra]) == 0
+    assert read_config(bc)["step"] == 4
+    diff = tmp_path / "diffusion"
+    dbase = ["train", "--dataset", str(data), "--policy", "diffusion", "--output", str(diff),
+             *TINY, "--chunk", "8", "--n-action-steps", "4"]
+    assert cli.main([*dbase, "--action-norm", "quantiles"]) == 0
+    assert cli.main([*dbase, "--resume", "--steps", "4"]) == 2
+    assert "--action-norm min_max, the checkpoint quantiles" in capsys.readouterr().err
+    assert cli.main([*dbase, "--resume", "--steps", "4", "--action-norm", "quantiles"]) == 0

@@ -165,11 +165,43 @@ def _check(args: argparse.Namespace) -> None:
             raise ConfigError(f"--resume: {args.output} holds no checkpoint to resume")
         from sherlearn.policies.checkpoint import check_resumable
 
-        check_resumable(args.output, args.policy)
+        prev = check_resumable(args.output, args.policy)
+        if args.policy in SUPERVISED_KINDS and (diff := _resume_differences(prev, args)):
+            raise ConfigError(f"--resume: {args.output} was trained with other inputs or "
+                              f"normalisation: {'; '.join(diff)}; pass the flags it was "
+                              "trained with, or train afresh with --force")
     else:
         check_output_folder(args.output, "--output",
                             hint="--resume to continue its training or --force to train afresh",
                             force=args.force)
+
+
+_ACTION_NORM_DEFAULT = {"act": "MEAN_STD", "diffusion": "MIN_MAX"}
+_ACTION_NORM_MODE = {"quantiles": "QUANTILES", "min_max": "MIN_MAX", "mean_std": "MEAN_STD"}
+
+
+def _resume_differences(prev: dict[str, Any], args: argparse.Namespace) -> list[str]:
+    """How this run's --privileged, --add-input and --action-norm differ from those the
+    checkpoint ``prev`` (its config) was trained with; empty: none, or it does not say."""
+    out = []
+    sel = prev.get("selection")
+    if isinstance(sel, dict):
+        was_priv = bool(sel.get("privileged", False))
+        if was_priv != bool(args.privileged):
+            out.append(f"--privileged {'given' if args.privileged else 'not given'}, the "
+                       f"checkpoint {'has' if was_priv else 'has not'} it")
+        was_extra = [k for k, _ in sel.get("parts", ()) if k in REAL_ROBOT_EXTRAS]
+        if was_extra != list(args.add_input or ()):
+            out.append(f"--add-input {list(args.add_input or ()) or 'none'}, the checkpoint "
+                       f"{was_extra or 'none'}")
+    default = _ACTION_NORM_DEFAULT.get(args.policy)
+    if default is not None:
+        over = ((prev.get("model") or {}).get("lerobot_overrides") or {})
+        was = (over.get("normalization_mapping") or {}).get("ACTION", default)
+        now = _ACTION_NORM_MODE[args.action_norm] if args.action_norm else default
+        if was != now:
+            out.append(f"--action-norm {now.lower()}, the checkpoint {was.lower()}")
+    return out
 
 
 def _given(**values: Any) -> dict[str, Any]:
