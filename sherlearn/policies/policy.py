@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sherlearn.errors import CheckpointError
+from sherlearn.features import LEGACY_STATE_DIM, STATE_NAMES
 from sherlearn.policies.specs import ACTION_KEY, FeatureSpec
 
 ExpectFeatures = Mapping[str, Any]  # key -> shape tuple, FeatureSpec, or gym Box; or a gym Dict
@@ -164,9 +165,7 @@ def _expected(expect: ExpectFeatures | Any | None) -> dict[str, FeatureSpec]:
 def _legacy_state(key: str, have: tuple[int, ...], given: tuple[int, ...]) -> bool:
     """A checkpoint trained on ``observation.state`` from before the sclera force was appended
     to it (:data:`sherlearn.features.LEGACY_STATE_DIM` elements, a prefix of today's): it reads
-    the first elements of today's state, which are the same."""
-    from sherlearn.features import LEGACY_STATE_DIM, STATE_NAMES
-
+    the first elements of today's state, which are the same (called per tick: no import)."""
     return (key == "observation.state" and have == (LEGACY_STATE_DIM,)
             and given == (len(STATE_NAMES),))
 
